@@ -12,12 +12,14 @@
 //
 // Work happens on bit masks, 32 pixels a u32 word, rows padded to whole words
 // (bit i of word w of row y is pixel x = 32 w + i; padding bits are 0):
-//   skin_color   one invocation per word: 32 pixels of colour -> 1 word of raw bits.
+//   skin_color   one invocation per word: 32 pixels of colour -> 1 word of raw bits
+//                (skin_color_hsv: with the HSV box as well).
 //   skin_morph   one invocation per word column and strip of `strip_rows` rows:
 //                streams rows top to bottom through erode/dilate/erode windows,
 //                writing the final bits and, when the width is a multiple of 4
 //                (mask words never straddle rows), the 0/255 byte mask as well.
-//   skin_expand  one invocation per mask word (4 pixels): bits -> 0/255 bytes,
+//   skin_expand  one invocation per mask word (4 pixels): bits -> 0/255 bytes
+//                (skin_expand_raw: from the raw bits),
 //                for --raw and for widths that are not a multiple of 4.
 // The byte mask is packed like a GpuFrame: byte i (pixel i, row-major, no
 // padding) is (mask[i / 4] >> (8 * (i % 4))) & 0xff.
@@ -38,8 +40,9 @@ struct Params {
     cr_span: u32,
     cb_lo: i32,
     cb_span: u32,
+    // Which entry points the host records (skin_color_hsv, skin_expand);
+    // the shader never branches on them.
     use_hsv: u32,
-    // 1: skin_expand reads the final (morphology) bits, 0: the raw bits.
     expand_final: u32,
     h_lo: i32,
     h_span: u32,
@@ -104,12 +107,16 @@ fn skin_ok(r: i32, g: i32, b: i32) -> bool {
     return in_box(y, p.y_lo, p.y_span) && in_box(cr, p.cr_lo, p.cr_span) && in_box(cb, p.cb_lo, p.cb_span);
 }
 
-fn pixel_bit(r: u32, g: u32, b: u32, i: u32) -> u32 {
+// `hsv` is a literal at every call (one entry point each, see skin_color):
+// llvmpipe runs both sides of a branch under a lane mask even when its
+// condition is uniform, so a runtime switch would pay for HSV's divisions on
+// every pixel; with a literal the compiler drops the untaken side.
+fn pixel_bit(r: u32, g: u32, b: u32, i: u32, hsv: bool) -> u32 {
     let ri = i32(r);
     let gi = i32(g);
     let bi = i32(b);
     var ok = skin_ok(ri, gi, bi);
-    if (p.use_hsv != 0u) {
+    if (hsv) {
         ok = ok && hsv_ok(ri, gi, bi);
     }
     return select(0u, 1u << i, ok);
@@ -126,10 +133,21 @@ fn column_mask(w: u32) -> u32 {
     return select((1u << n) - 1u, 0xffffffffu, n >= 32u);
 }
 
+// skin_color (YCrCb box) and skin_color_hsv (YCrCb and HSV boxes, for
+// `use_hsv`): 32 pixels of colour -> 1 word of raw bits.
 @compute @workgroup_size(64)
 fn skin_color(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
               @builtin(local_invocation_index) lid: u32) {
-    let id = invocation_index(wg, nwg, lid);
+    color_word(invocation_index(wg, nwg, lid), false);
+}
+
+@compute @workgroup_size(64)
+fn skin_color_hsv(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                  @builtin(local_invocation_index) lid: u32) {
+    color_word(invocation_index(wg, nwg, lid), true);
+}
+
+fn color_word(id: u32, hsv: bool) {
     if (id >= p.words_per_row * p.height) {
         return;
     }
@@ -150,10 +168,10 @@ fn skin_color(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg
         let f1 = funnel(a1, a2, s);
         let f2 = funnel(a2, a3, s);
         let i = 4u * g;
-        bits = bits | pixel_bit(f0 & 0xffu, (f0 >> 8u) & 0xffu, (f0 >> 16u) & 0xffu, i);
-        bits = bits | pixel_bit(f0 >> 24u, f1 & 0xffu, (f1 >> 8u) & 0xffu, i + 1u);
-        bits = bits | pixel_bit((f1 >> 16u) & 0xffu, f1 >> 24u, f2 & 0xffu, i + 2u);
-        bits = bits | pixel_bit((f2 >> 8u) & 0xffu, (f2 >> 16u) & 0xffu, f2 >> 24u, i + 3u);
+        bits = bits | pixel_bit(f0 & 0xffu, (f0 >> 8u) & 0xffu, (f0 >> 16u) & 0xffu, i, hsv);
+        bits = bits | pixel_bit(f0 >> 24u, f1 & 0xffu, (f1 >> 8u) & 0xffu, i + 1u, hsv);
+        bits = bits | pixel_bit((f1 >> 16u) & 0xffu, f1 >> 24u, f2 & 0xffu, i + 2u, hsv);
+        bits = bits | pixel_bit((f2 >> 8u) & 0xffu, (f2 >> 16u) & 0xffu, f2 >> 24u, i + 3u, hsv);
         a0 = a3;
         k = k + 3u;
     }
@@ -267,10 +285,21 @@ fn skin_morph(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg
     }
 }
 
+// skin_expand reads the final (morphology) bits, skin_expand_raw the raw
+// bits: one entry point each, for the reason given at pixel_bit.
 @compute @workgroup_size(64)
 fn skin_expand(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                @builtin(local_invocation_index) lid: u32) {
-    let k = invocation_index(wg, nwg, lid);
+    expand_word(invocation_index(wg, nwg, lid), true);
+}
+
+@compute @workgroup_size(64)
+fn skin_expand_raw(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    expand_word(invocation_index(wg, nwg, lid), false);
+}
+
+fn expand_word(k: u32, from_final: bool) {
     if (k >= p.mask_words) {
         return;
     }
@@ -283,7 +312,7 @@ fn skin_expand(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nw
         if (p0 + j < total) {
             let idx = y * p.words_per_row + (x >> 5u);
             var bits: u32;
-            if (p.expand_final != 0u) {
+            if (from_final) {
                 bits = final_bits[idx];
             } else {
                 bits = raw_bits[idx];

@@ -251,8 +251,20 @@ fn groups(invocations: u32) -> (u32, u32) {
 pub struct Skin {
     layout: wgpu::BindGroupLayout,
     color: wgpu::ComputePipeline,
+    color_hsv: wgpu::ComputePipeline,
     morph: wgpu::ComputePipeline,
     expand: wgpu::ComputePipeline,
+    expand_raw: wgpu::ComputePipeline,
+}
+
+/// What [`Skin::record`] dispatches for a mask, shared by the mask and its
+/// bindings so that [`SkinMask::set_params`] reaches recordings already bound.
+/// Each switch picks an entry point rather than a branch in the shader:
+/// llvmpipe pays for both sides of a branch even when it is uniform.
+#[derive(Debug, Default)]
+struct Switches {
+    morphology: AtomicBool,
+    hsv: AtomicBool,
 }
 
 /// A skin mask on the GPU and its parameters.
@@ -266,7 +278,7 @@ pub struct SkinMask {
     uniform: wgpu::Buffer,
     params: SkinParams,
     /// Shared with every [`SkinBinding`] of this mask: which dispatches to record.
-    morphology: Arc<AtomicBool>,
+    switches: Arc<Switches>,
 }
 
 /// A frame and a mask bound together for [`Skin::record`]. Make one per
@@ -276,7 +288,7 @@ pub struct SkinBinding {
     bind_group: wgpu::BindGroup,
     width: u32,
     height: u32,
-    morphology: Arc<AtomicBool>,
+    switches: Arc<Switches>,
 }
 
 impl SkinMask {
@@ -316,7 +328,7 @@ impl SkinMask {
             mask,
             uniform,
             params: *params,
-            morphology: Arc::new(AtomicBool::new(params.morphology)),
+            switches: Arc::new(Switches::default()),
         };
         out.set_params(gpu, params);
         Ok(out)
@@ -326,7 +338,8 @@ impl SkinMask {
     /// submission, for every recording of this mask in it.
     pub fn set_params(&mut self, gpu: &Gpu, params: &SkinParams) {
         self.params = *params;
-        self.morphology.store(params.morphology, Ordering::Relaxed);
+        self.switches.morphology.store(params.morphology, Ordering::Relaxed);
+        self.switches.hsv.store(params.hsv.is_some(), Ordering::Relaxed);
         let u = Uniform::new(self.width, self.height, params);
         gpu.queue().write_buffer(&self.uniform, 0, bytemuck::bytes_of(&u));
     }
@@ -379,7 +392,7 @@ impl SkinMask {
 }
 
 impl Skin {
-    /// Compiles `shaders/skin.wgsl` and its three entry points.
+    /// Compiles `shaders/skin.wgsl` and its five entry points.
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         let module = gpu.shader("skin.wgsl", SHADER)?;
         let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
@@ -434,8 +447,10 @@ impl Skin {
         };
         Ok(Self {
             color: pipeline("skin_color")?,
+            color_hsv: pipeline("skin_color_hsv")?,
             morph: pipeline("skin_morph")?,
             expand: pipeline("skin_expand")?,
+            expand_raw: pipeline("skin_expand_raw")?,
             layout,
         })
     }
@@ -467,7 +482,7 @@ impl Skin {
                 ],
             })
         })?;
-        Ok(SkinBinding { bind_group, width: mask.width, height: mask.height, morphology: Arc::clone(&mask.morphology) })
+        Ok(SkinBinding { bind_group, width: mask.width, height: mask.height, switches: Arc::clone(&mask.switches) })
     }
 
     /// Records the segmentation of a bound frame into `pass`: colour box,
@@ -481,13 +496,14 @@ impl Skin {
             pass.set_pipeline(pipeline);
             pass.dispatch_workgroups(x, y, 1);
         };
-        dispatch(&self.color, wpr * h);
-        let morphology = binding.morphology.load(Ordering::Relaxed);
+        let hsv = binding.switches.hsv.load(Ordering::Relaxed);
+        dispatch(if hsv { &self.color_hsv } else { &self.color }, wpr * h);
+        let morphology = binding.switches.morphology.load(Ordering::Relaxed);
         if morphology {
             dispatch(&self.morph, wpr * h.div_ceil(STRIP_ROWS));
         }
         if !morphology || !w.is_multiple_of(4) {
-            dispatch(&self.expand, mask_words(w, h));
+            dispatch(if morphology { &self.expand } else { &self.expand_raw }, mask_words(w, h));
         }
     }
 
