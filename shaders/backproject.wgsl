@@ -48,7 +48,14 @@ struct Params {
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> frame: array<u32>;
 @group(0) @binding(2) var<storage, read> mask: array<u32>;
-@group(0) @binding(3) var<storage, read> tables: array<u32>;
+// A uniform buffer, not storage: llvmpipe loads a storage word at a
+// per-invocation address lane by lane (about 5 ns each), a uniform one with
+// a plain gather (under 1 ns). TABLE_WORDS * 4 bytes fits the 64 KiB limit.
+@group(0) @binding(3) var<uniform> tables: array<vec4<u32>, 3136>; // TABLE_WORDS / 4
+
+fn table(i: u32) -> u32 {
+    return tables[i >> 2u][i & 3u];
+}
 @group(0) @binding(4) var<storage, read_write> prob: array<u32>;
 
 // round(n / d) for d > 0 where n / d is never a tie: floor((2n + d) / (2d)),
@@ -94,7 +101,7 @@ fn prob_of(r: u32, g: u32, b: u32) -> u32 {
     let c = hsv(i32(r), i32(g), i32(b));
     let keep = u32(c.y) >= params.smin && u32(c.z) >= params.vmin && u32(c.z) <= params.vmax;
     let e = u32(c.x) * 256u + u32(c.y);
-    let p = (tables[HS + (e >> 2u)] >> (8u * (e & 3u))) & 0xffu;
+    let p = (table(HS + (e >> 2u)) >> (8u * (e & 3u))) & 0xffu;
     return select(0u, p, keep);
 }
 
@@ -179,8 +186,8 @@ fn histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     if u32(c.y) < params.smin || u32(c.z) < params.vmin || u32(c.z) > params.vmax {
         return;
     }
-    let hb = tables[HB + u32(c.x)];
-    let sb = tables[SB + u32(c.y)];
+    let hb = table(HB + u32(c.x));
+    let sb = table(SB + u32(c.y));
     if hb == OUT || sb == OUT {
         return;
     }

@@ -41,6 +41,8 @@ pub const TABLE_HS: u32 = 512;
 pub const TABLE_HB: u32 = TABLE_HS + HUE_RANGE * 256 / 4;
 pub const TABLE_SB: u32 = TABLE_HB + 256;
 pub const TABLE_WORDS: u32 = TABLE_SB + 256;
+// The shader declares the tables as a uniform `array<vec4<u32>, 3136>`.
+const _: () = assert!(TABLE_WORDS == 4 * 3136);
 /// Marks a value outside the histogram's range in the bin tables (`OUT`).
 pub const OUT: u32 = u32::MAX;
 /// OpenCV's 8-bit hue range: H is in 0..180.
@@ -404,7 +406,7 @@ impl BackProjector {
         let tables = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("backproject tables"),
             contents: bytemuck::cast_slice(&words),
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         });
         let uniform = |label| {
             dev.create_buffer(&wgpu::BufferDescriptor {

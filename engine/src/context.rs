@@ -19,6 +19,9 @@ pub fn required_limits() -> wgpu::Limits {
         max_storage_buffer_binding_size: 64 << 20,
         max_buffer_size: 256 << 20,
         max_storage_buffers_per_shader_stage: 8,
+        // Lookup tables read at per-invocation addresses live in uniform
+        // buffers (the back-projection's hue-saturation table is 49 KiB).
+        max_uniform_buffer_binding_size: 64 << 10,
         max_compute_workgroup_storage_size: 16384,
         max_compute_invocations_per_workgroup: 256,
         max_compute_workgroup_size_x: 256,
