@@ -21,6 +21,13 @@
 //   skin_expand  one invocation per mask word (4 pixels): bits -> 0/255 bytes
 //                (skin_expand_raw: from the raw bits),
 //                for --raw and for widths that are not a multiple of 4.
+//   skin_count_rows     one invocation per row: running popcounts of the row's
+//                       words -> row_prefix ((words_per_row + 1) words a row);
+//   skin_count_columns  one invocation per integral column x (0..=width): the
+//                       skin integral, OpenCV's layout ((w + 1) x (h + 1)
+//                       words, first row and column zero), of the final bits
+//                       (skin_count_rows_raw: of the raw bits). The cascade's
+//                       skin gate reads it (shaders/cascade.wgsl).
 // The byte mask is packed like a GpuFrame: byte i (pixel i, row-major, no
 // padding) is (mask[i / 4] >> (8 * (i % 4))) & 0xff.
 //
@@ -326,4 +333,84 @@ fn expand_word(k: u32, from_final: bool) {
         }
     }
     mask[k] = word;
+}
+
+// ---------------------------------------------------------------- skin integral
+
+@group(0) @binding(5) var<storage, read_write> row_prefix: array<u32>;
+@group(0) @binding(6) var<storage, read_write> skin_ii: array<u32>;
+
+@compute @workgroup_size(64)
+fn skin_count_rows(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                   @builtin(local_invocation_index) lid: u32) {
+    count_row(invocation_index(wg, nwg, lid), true);
+}
+
+@compute @workgroup_size(64)
+fn skin_count_rows_raw(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                       @builtin(local_invocation_index) lid: u32) {
+    count_row(invocation_index(wg, nwg, lid), false);
+}
+
+// row_prefix[y * (wpr + 1) + k] = skin pixels of row y in words 0..k.
+fn count_row(y: u32, from_final: bool) {
+    if (y >= p.height) {
+        return;
+    }
+    let wpr = p.words_per_row;
+    let out = y * (wpr + 1u);
+    var acc = 0u;
+    row_prefix[out] = 0u;
+    for (var k = 0u; k < wpr; k = k + 1u) {
+        var bits: u32;
+        if (from_final) {
+            bits = final_bits[y * wpr + k];
+        } else {
+            bits = raw_bits[y * wpr + k];
+        }
+        acc = acc + countOneBits(bits);
+        row_prefix[out + k + 1u] = acc;
+    }
+}
+
+// skin_ii[y * (w + 1) + x] = skin pixels in [0, x) x [0, y), of the same
+// bits count_row read (skin_count_columns_raw: the raw bits).
+@compute @workgroup_size(64)
+fn skin_count_columns(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                      @builtin(local_invocation_index) lid: u32) {
+    count_column(invocation_index(wg, nwg, lid), true);
+}
+
+@compute @workgroup_size(64)
+fn skin_count_columns_raw(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                          @builtin(local_invocation_index) lid: u32) {
+    count_column(invocation_index(wg, nwg, lid), false);
+}
+
+fn count_column(x: u32, from_final: bool) {
+    let stride = p.width + 1u;
+    if (x >= stride) {
+        return;
+    }
+    let wpr = p.words_per_row;
+    let k = x >> 5u;
+    let low = (1u << (x & 31u)) - 1u;
+    var acc = 0u;
+    skin_ii[x] = 0u;
+    for (var y = 0u; y < p.height; y = y + 1u) {
+        // Pixels 0..x of row y: the words before k, then the low x % 32 bits
+        // of word k (k == wpr only for x == width, a multiple of 32: low = 0).
+        var n = row_prefix[y * (wpr + 1u) + k];
+        if (low != 0u) {
+            var bits: u32;
+            if (from_final) {
+                bits = final_bits[y * wpr + k];
+            } else {
+                bits = raw_bits[y * wpr + k];
+            }
+            n = n + countOneBits(bits & low);
+        }
+        acc = acc + n;
+        skin_ii[(y + 1u) * stride + x] = acc;
+    }
 }

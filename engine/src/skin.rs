@@ -255,6 +255,10 @@ pub struct Skin {
     morph: wgpu::ComputePipeline,
     expand: wgpu::ComputePipeline,
     expand_raw: wgpu::ComputePipeline,
+    count_rows: wgpu::ComputePipeline,
+    count_rows_raw: wgpu::ComputePipeline,
+    count_columns: wgpu::ComputePipeline,
+    count_columns_raw: wgpu::ComputePipeline,
 }
 
 /// What [`Skin::record`] dispatches for a mask, shared by the mask and its
@@ -276,6 +280,10 @@ pub struct SkinMask {
     final_bits: wgpu::Buffer,
     mask: wgpu::Buffer,
     uniform: wgpu::Buffer,
+    /// Per row, the running popcount of its words (`words_per_row + 1` words).
+    row_prefix: wgpu::Buffer,
+    /// The skin integral ([`Skin::record_integral`]).
+    integral: wgpu::Buffer,
     params: SkinParams,
     /// Shared with every [`SkinBinding`] of this mask: which dispatches to record.
     switches: Arc<Switches>,
@@ -307,11 +315,13 @@ impl SkinMask {
             })
         };
         let bit_words = words_per_row(width) * height;
-        let (raw_bits, final_bits, mask, uniform) = gpu.scoped(|| {
+        let (raw_bits, final_bits, mask, row_prefix, integral, uniform) = gpu.scoped(|| {
             (
                 storage("skin raw bits", bit_words, wgpu::BufferUsages::empty()),
                 storage("skin bits", bit_words, wgpu::BufferUsages::empty()),
                 storage("skin mask", mask_words(width, height), wgpu::BufferUsages::empty()),
+                storage("skin row counts", (words_per_row(width) + 1) * height, wgpu::BufferUsages::empty()),
+                storage("skin integral", (width + 1) * (height + 1), wgpu::BufferUsages::empty()),
                 gpu.device().create_buffer(&wgpu::BufferDescriptor {
                     label: Some("skin params"),
                     size: size_of::<Uniform>() as u64,
@@ -327,6 +337,8 @@ impl SkinMask {
             final_bits,
             mask,
             uniform,
+            row_prefix,
+            integral,
             params: *params,
             switches: Arc::new(Switches::default()),
         };
@@ -373,6 +385,20 @@ impl SkinMask {
         &self.raw_bits
     }
 
+    /// The skin integral of the last [`Skin::record_integral`]: `(width + 1)
+    /// * (height + 1)` u32 words, OpenCV's integral layout, counting the
+    /// skin pixels (of the final bits, or the raw bits with morphology off).
+    pub fn integral(&self) -> &wgpu::Buffer {
+        &self.integral
+    }
+
+    /// Reads the skin integral back (tests).
+    pub fn read_integral(&self, gpu: &Gpu) -> Result<Vec<u32>, GpuError> {
+        let words = u64::from(self.width + 1) * u64::from(self.height + 1);
+        let bytes = gpu.read_buffer(&self.integral, 0, words * 4)?;
+        Ok(bytemuck::pod_collect_to_vec(&bytes))
+    }
+
     /// Reads the byte mask back: `width * height` bytes, 0 or 255. Waits for
     /// the GPU; use it only when a caller asked for the mask.
     pub fn read_mask(&self, gpu: &Gpu) -> Result<Vec<u8>, GpuError> {
@@ -392,7 +418,7 @@ impl SkinMask {
 }
 
 impl Skin {
-    /// Compiles `shaders/skin.wgsl` and its five entry points.
+    /// Compiles `shaders/skin.wgsl` and its nine entry points.
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         let module = gpu.shader("skin.wgsl", SHADER)?;
         let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
@@ -413,6 +439,8 @@ impl Skin {
                     storage(1, false),
                     storage(2, false),
                     storage(3, false),
+                    storage(5, false),
+                    storage(6, false),
                     wgpu::BindGroupLayoutEntry {
                         binding: 4,
                         visibility: wgpu::ShaderStages::COMPUTE,
@@ -451,6 +479,10 @@ impl Skin {
             morph: pipeline("skin_morph")?,
             expand: pipeline("skin_expand")?,
             expand_raw: pipeline("skin_expand_raw")?,
+            count_rows: pipeline("skin_count_rows")?,
+            count_rows_raw: pipeline("skin_count_rows_raw")?,
+            count_columns: pipeline("skin_count_columns")?,
+            count_columns_raw: pipeline("skin_count_columns_raw")?,
             layout,
         })
     }
@@ -479,6 +511,8 @@ impl Skin {
                     wgpu::BindGroupEntry { binding: 2, resource: mask.final_bits.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: mask.mask.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 4, resource: mask.uniform.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: mask.row_prefix.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 6, resource: mask.integral.as_entire_binding() },
                 ],
             })
         })?;
@@ -505,6 +539,19 @@ impl Skin {
         if !morphology || !w.is_multiple_of(4) {
             dispatch(if morphology { &self.expand } else { &self.expand_raw }, mask_words(w, h));
         }
+    }
+
+    /// Records the skin integral of a segmentation recorded before it
+    /// ([`SkinMask::integral`]): row counts, then column sums.
+    pub fn record_integral(&self, pass: &mut wgpu::ComputePass<'_>, binding: &SkinBinding) {
+        let morphology = binding.switches.morphology.load(Ordering::Relaxed);
+        pass.set_bind_group(0, &binding.bind_group, &[]);
+        let (x, y) = groups(binding.height);
+        pass.set_pipeline(if morphology { &self.count_rows } else { &self.count_rows_raw });
+        pass.dispatch_workgroups(x, y, 1);
+        let (x, y) = groups(binding.width + 1);
+        pass.set_pipeline(if morphology { &self.count_columns } else { &self.count_columns_raw });
+        pass.dispatch_workgroups(x, y, 1);
     }
 
     /// Binds, records and submits one segmentation; does not wait.
@@ -718,6 +765,38 @@ pub mod cpu {
                     (e0, e1, e2, e3) = (e1, e2, e3, e4);
                     (d0, d1) = (d1, d2);
                 }
+            }
+        }
+        out
+    }
+
+    /// `skin_count_rows` then `skin_count_columns`: the skin integral of a
+    /// bit mask, `(width + 1) * (height + 1)` words (first row and column 0).
+    pub fn integral(bits: &[u32], width: u32, height: u32) -> Vec<u32> {
+        let wpr = words_per_row(width) as usize;
+        let (w, h) = (width as usize, height as usize);
+        // count_row
+        let mut prefix = vec![0u32; (wpr + 1) * h];
+        for y in 0..h {
+            let mut acc = 0u32;
+            for k in 0..wpr {
+                acc += bits[y * wpr + k].count_ones();
+                prefix[y * (wpr + 1) + k + 1] = acc;
+            }
+        }
+        // count_column
+        let stride = w + 1;
+        let mut out = vec![0u32; stride * (h + 1)];
+        for x in 0..stride {
+            let (k, low) = (x >> 5, (1u32 << (x & 31)) - 1);
+            let mut acc = 0u32;
+            for y in 0..h {
+                let mut n = prefix[y * (wpr + 1) + k];
+                if low != 0 {
+                    n += (bits[y * wpr + k] & low).count_ones();
+                }
+                acc += n;
+                out[(y + 1) * stride + x] = acc;
             }
         }
         out

@@ -187,6 +187,56 @@ fn gpu_matches_cpu_twin_on_random_frames() {
     }
 }
 
+/// The skin integral by brute force from the byte mask.
+fn naive_integral(mask: &[u8], w: u32, h: u32) -> Vec<u32> {
+    let stride = w as usize + 1;
+    let mut out = vec![0u32; stride * (h as usize + 1)];
+    for y in 0..h as usize {
+        for x in 0..w as usize {
+            let ones = u32::from(mask[y * w as usize + x] != 0);
+            out[(y + 1) * stride + x + 1] = out[y * stride + x + 1] + out[(y + 1) * stride + x] - out[y * stride + x] + ones;
+        }
+    }
+    out
+}
+
+#[test]
+fn skin_integral_gpu_matches_cpu_twin_and_brute_force() {
+    let Some(gpu) = test_gpu() else { return };
+    let skin = Skin::new(gpu).expect("skin kernels");
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let mut cases: Vec<(u32, u32, SkinParams)> = vec![
+        (1, 1, SkinParams::default()),
+        (32, 4, SkinParams::default()),
+        (33, 19, SkinParams::default().raw()),
+        (64, 48, SkinParams::default()),
+        (97, 61, SkinParams::default()),
+    ];
+    for _ in 0..6 {
+        cases.push((rng.random_range(1..150), rng.random_range(1..90), random_params(&mut rng)));
+    }
+    for (w, h, p) in cases {
+        let rgb = random_frame(&mut rng, w, h);
+        let frame = GpuFrame::new(gpu, w, h).expect("frame");
+        frame.upload(gpu, &rgb).expect("upload");
+        let mask = SkinMask::new(gpu, w, h, &p).expect("mask");
+        let binding = skin.bind(gpu, &frame, &mask).expect("bind");
+        let mut enc = gpu.device().create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            skin.record(&mut pass, &binding);
+            skin.record_integral(&mut pass, &binding);
+        }
+        gpu.queue().submit(Some(enc.finish()));
+        let got = mask.read_integral(gpu).expect("read integral");
+        let raw = cpu::color_bits(&rgb, w, h, &p);
+        let bits = if p.morphology { cpu::morph_bits(&raw, w, h) } else { raw };
+        let twin = cpu::integral(&bits, w, h);
+        assert_eq!(got, twin, "{w}x{h} {p:?}");
+        assert_eq!(twin, naive_integral(&cpu::skin_mask(&rgb, w, h, &p), w, h), "{w}x{h} {p:?}");
+    }
+}
+
 #[test]
 fn gpu_matches_cpu_twin_on_real_photos() {
     let Some(gpu) = test_gpu() else { return };
