@@ -29,7 +29,8 @@ struct Params {
     capacity: u32,
     // Which indirect-argument slot `prepare` writes.
     args_slot: u32,
-    _pad0: u32,
+    // first_skin: a window passes the skin gate when 256 * skin >= skin_min * area.
+    skin_min: u32,
     _pad1: u32,
 }
 
@@ -43,9 +44,12 @@ struct Layer {
     ystep: u32,
     first_window: u32, // index of this layer's first grid window in `flags`
     first_row: u32,    // index of this layer's first grid row
-    _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
+    // For the skin gate, the window's rect in the frame as OpenCV reports
+    // it (cpu::window_rect): the layer's scale (f32 bits), the rect size
+    // (w | h << 16) and the frame size (w | h << 16).
+    scale_bits: u32,
+    win_wh: u32,
+    image_wh: u32,
 }
 
 struct Counts {
@@ -347,16 +351,67 @@ fn find_layer_by_row(r: u32) -> u32 {
 
 @group(0) @binding(4) var<storage, read_write> flags: array<u32>;
 
-// Pass 1: every grid window of every layer: variance test and stage 0.
+// The frame's skin integral (the skin kernel's `skin_ii`), for first_skin.
+@group(0) @binding(9) var<storage, read> skin_ii: array<u32>;
+
+// The fast mode's skin gate for window (x, y) of layer l: enough skin in
+// the window's rect in the frame (the CPU twin is cpu::SkinCounts::passes).
+fn skin_ok(l: Layer, x: u32, y: u32) -> bool {
+    let scale = bitcast<f32>(l.scale_bits);
+    let x0 = i32(round(f32(x) * scale));
+    let y0 = i32(round(f32(y) * scale));
+    let iw = i32(l.image_wh & 0xffffu);
+    let ih = i32(l.image_wh >> 16u);
+    let w = max(min(x0 + i32(l.win_wh & 0xffffu), iw) - x0, 0);
+    let h = max(min(y0 + i32(l.win_wh >> 16u), ih) - y0, 0);
+    let stride = u32(iw + 1);
+    let p0 = u32(y0) * stride + u32(x0);
+    let p2 = p0 + u32(h) * stride;
+    let n = skin_ii[p0] - skin_ii[p0 + u32(w)] - skin_ii[p2] + skin_ii[p2 + u32(w)];
+    return w > 0 && h > 0 && le64u(mul_wide(params.skin_min, u32(w * h)), mul_wide(n, 256u));
+}
+
+// A grid window: its layer and its origin in the layer.
+struct Window {
+    l: Layer,
+    x: u32,
+    y: u32,
+}
+
+fn window_of(i: u32) -> Window {
+    let k = find_layer_by_window(i);
+    let l = layers.layer[k];
+    let local = i - l.first_window;
+    return Window(l, (local % l.cols) * l.ystep, (local / l.cols) * l.ystep);
+}
+
+// Pass 1: every grid window of every layer: variance test and stage 0
+// (first_skin: after the skin gate, which rejects as the variance test does).
+// Two entry points rather than a switch: llvmpipe runs both sides of a
+// branch, so a runtime switch would cost the ungated pass the gate's reads.
 @compute @workgroup_size(64)
 fn first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.y * nwg.x * WG + gid.x;
     if i >= layers.total_windows { return; }
-    let k = find_layer_by_window(i);
-    let l = layers.layer[k];
-    let local = i - l.first_window;
-    let x = (local % l.cols) * l.ystep;
-    let y = (local / l.cols) * l.ystep;
+    first_window(i, window_of(i));
+}
+
+@compute @workgroup_size(64)
+fn first_skin(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = gid.y * nwg.x * WG + gid.x;
+    if i >= layers.total_windows { return; }
+    let w = window_of(i);
+    if !skin_ok(w.l, w.x, w.y) {
+        flags[i] = 0u;
+        return;
+    }
+    first_window(i, w);
+}
+
+fn first_window(i: u32, w: Window) {
+    let l = w.l;
+    let x = w.x;
+    let y = w.y;
     let base = i32(y * l.stride + x);
     let vnf = variance_norm(l, base);
     if vnf == 0.0 {

@@ -117,6 +117,28 @@ fn detect_finds_the_synthetic_face_in_a_y4m_video() {
         assert!(std::env::var_os("CI").is_none() && err.contains("adapter"), "GPU detect failed: {err}");
         eprintln!("SKIPPED GPU half: {err}");
     }
+
+    // The fast mode (variance floor and skin gate) keeps the performer's face,
+    // on the CPU twin and on the GPU.
+    let fast = Command::new(env!("CARGO_BIN_EXE_marionette")).args(["detect", "--cpu", "--fast", "--json"]).arg(&video).output().unwrap();
+    assert!(fast.status.success(), "{}", String::from_utf8_lossy(&fast.stderr));
+    let f = json_lines(&fast.stdout);
+    assert_eq!(f.len(), 3);
+    for (a, b) in f.iter().zip(&lines) {
+        assert_eq!(a["faces"], b["faces"], "fast vs plain");
+    }
+    let gpu_fast = Command::new(env!("CARGO_BIN_EXE_marionette"))
+        .args(["detect", "--fast", "--json", "--frames", "1"])
+        .arg(&video)
+        .output()
+        .unwrap();
+    if gpu.status.success() {
+        assert!(gpu_fast.status.success(), "{}", String::from_utf8_lossy(&gpu_fast.stderr));
+        assert_eq!(json_lines(&gpu_fast.stdout)[0]["faces"], f[0]["faces"], "GPU fast vs CPU twin fast");
+    }
+    let bad = Command::new(env!("CARGO_BIN_EXE_marionette")).args(["detect", "--cpu", "--min-skin", "2"]).arg(&video).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("skin fraction"), "{}", String::from_utf8_lossy(&bad.stderr));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 

@@ -385,9 +385,10 @@ impl SkinMask {
         &self.raw_bits
     }
 
-    /// The skin integral of the last [`Skin::record_integral`]: `(width + 1)
-    /// * (height + 1)` u32 words, OpenCV's integral layout, counting the
-    /// skin pixels (of the final bits, or the raw bits with morphology off).
+    /// The skin integral of the last [`Skin::record_integral`]:
+    /// `(width + 1) * (height + 1)` u32 words, OpenCV's integral layout,
+    /// counting the skin pixels (of the final bits, or the raw bits with
+    /// morphology off).
     pub fn integral(&self) -> &wgpu::Buffer {
         &self.integral
     }

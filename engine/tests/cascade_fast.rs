@@ -1,13 +1,14 @@
 //! The fast mode against the plain one on the shared photos: a variance
 //! floor (`Cascade::with_min_stddev`) and a search restricted to a region
-//! around a face (`search_region` + `crop`). Recall = the plain mode's faces
+//! around a face (`search_region` + `crop`), and a skin gate (`SkinGate`). Recall = the plain mode's faces
 //! (minNeighbors 3) that the fast mode finds at IoU >= 0.7.
 #![expect(clippy::unwrap_used, reason = "test helpers outside #[test] fns unwrap too")]
 
 use std::path::{Path, PathBuf};
 
 use marionette_engine::cascade::{
-    Cascade, DetectParams, FAST_MIN_STDDEV, Rect, cpu, crop, gpu::GpuCascade, offset_rects, search_region, iou,
+    Cascade, DetectParams, FAST_MIN_SKIN, FAST_MIN_STDDEV, Rect, SkinGate, cpu, crop, gpu::GpuCascade, iou, offset_rects,
+    search_region,
 };
 use marionette_engine::testing::{shared_dir, test_gpu};
 
@@ -89,6 +90,109 @@ fn variance_floor_keeps_the_faces_of_the_plain_mode() {
     assert!(s[1] as f64 >= 0.95 * s[0] as f64, "recall {}/{}", s[1], s[0]);
     assert!(s[3] as f64 >= 0.95 * s[2] as f64, "precision {}/{}", s[3], s[2]);
     assert!(s[5] < s[4], "the floor removes candidates ({} -> {})", s[4], s[5]);
+}
+
+fn rgb(path: &Path) -> (Vec<u8>, u32, u32) {
+    let img = image::open(path).unwrap().to_rgb8();
+    let (w, h) = img.dimensions();
+    (img.into_raw(), w, h)
+}
+
+/// Gray photos (every pixel R = G = B) have no skin colour: the gate is for colour cameras.
+fn is_colour(rgb: &[u8]) -> bool {
+    rgb.chunks_exact(3).any(|p| p[0] != p[1] || p[1] != p[2])
+}
+
+#[test]
+fn skin_gate_keeps_the_faces_of_the_plain_mode() {
+    let Some(dir) = shared_dir() else { return };
+    let Some(c) = cascade() else { return };
+    // FAST_SWEEP=1 prints the sweep the default was chosen from.
+    let fractions: Vec<f64> =
+        if std::env::var_os("FAST_SWEEP").is_some() { vec![0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5] } else { vec![FAST_MIN_SKIN] };
+    // (plain faces, found by gated, gated faces, matched by plain, raw plain, raw gated)
+    let mut stats = vec![[0usize; 6]; fractions.len()];
+    let mut gray_photos = 0;
+    for path in photos(&dir) {
+        let (px, w, h) = rgb(&path);
+        if !is_colour(&px) {
+            gray_photos += 1;
+            continue;
+        }
+        let (g, _, _) = gray(&path);
+        let raw = cpu::detect_raw(&c, &g, w, h, &params()).unwrap();
+        let plain = marionette_engine::cascade::group_rectangles(&raw, 3, marionette_engine::cascade::GROUP_EPS);
+        for (k, &f) in fractions.iter().enumerate() {
+            let gate = SkinGate::new(f).unwrap();
+            let graw = cpu::detect_raw_rgb_gated(&c, &px, w, h, &params(), &gate).unwrap();
+            let ours = marionette_engine::cascade::group_rectangles(&graw, 3, marionette_engine::cascade::GROUP_EPS);
+            let s = &mut stats[k];
+            s[0] += plain.len();
+            s[1] += matched(&plain, &ours);
+            s[2] += ours.len();
+            s[3] += matched(&ours, &plain);
+            s[4] += raw.len();
+            s[5] += graw.len();
+        }
+    }
+    eprintln!("{gray_photos} gray photos left out");
+    for (f, s) in fractions.iter().zip(&stats) {
+        eprintln!(
+            "min skin {f}: plain faces found {}/{}, gated faces in plain {}/{}, raw candidates {} -> {}",
+            s[1], s[0], s[3], s[2], s[4], s[5]
+        );
+    }
+    let k = fractions.iter().position(|&f| f == FAST_MIN_SKIN).unwrap_or(0);
+    let s = stats[k];
+    assert!(s[0] >= 30, "the colour photos hold faces ({})", s[0]);
+    // Faces under a colour cast or in shadow fall outside the YCrCb box:
+    // 42 of the 48 plain-mode faces keep a quarter of skin (45 at 0.05).
+    assert!(s[1] as f64 >= 0.85 * s[0] as f64, "recall {}/{}", s[1], s[0]);
+    assert!(s[3] as f64 >= 0.95 * s[2] as f64, "precision {}/{}", s[3], s[2]);
+    assert!(s[5] < s[4], "the gate removes candidates ({} -> {})", s[4], s[5]);
+}
+
+#[test]
+fn skin_gate_on_the_gpu_equals_its_cpu_twin() {
+    let Some(dir) = shared_dir() else { return };
+    let Some(gpu) = test_gpu() else { return };
+    let Some(c) = cascade() else { return };
+    let p = DetectParams { min_neighbors: 0, ..params() };
+    let mut gc = GpuCascade::new(gpu, &c).unwrap();
+    for (name, crop_rect) in [("grace_hopper.png", (60, 20, 320, 300)), ("feat_multi_face.png", (0, 0, 400, 260))] {
+        let img = image::open(dir.join("faces/images").join(name)).unwrap().to_rgb8();
+        let (x, y, w, h) = crop_rect;
+        let img = image::imageops::crop_imm(&img, x, y, w.min(img.width() - x), h.min(img.height() - y)).to_image();
+        let (w, h) = img.dimensions();
+        for f in [FAST_MIN_SKIN, 0.6] {
+            let gate = SkinGate::new(f).unwrap();
+            gc.set_skin_gate(gpu, Some(gate)).unwrap();
+            let mut a = gc.detect_raw_rgb(gpu, img.as_raw(), w, h, &p).unwrap();
+            let mut b = cpu::detect_raw_rgb_gated(&c, img.as_raw(), w, h, &p, &gate).unwrap();
+            a.sort_unstable();
+            b.sort_unstable();
+            assert!(!b.is_empty(), "{name} at {f}");
+            assert_eq!(a, b, "{name} at {f}");
+        }
+        // Off again: the plain candidates.
+        gc.set_skin_gate(gpu, None).unwrap();
+        let mut g = vec![0u8; (w * h) as usize];
+        marionette_engine::pyramid::cpu::rgb_to_gray(img.as_raw(), w, h, &mut g).unwrap();
+        let mut a = gc.detect_raw_rgb(gpu, img.as_raw(), w, h, &p).unwrap();
+        let mut b = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
+        a.sort_unstable();
+        b.sort_unstable();
+        assert_eq!(a, b, "{name} ungated");
+    }
+}
+
+#[test]
+fn a_skin_fraction_outside_0_to_1_is_refused() {
+    assert!(SkinGate::new(-0.1).is_err());
+    assert!(SkinGate::new(1.5).is_err());
+    assert!(SkinGate::new(f64::NAN).is_err());
+    assert_eq!(SkinGate::new(0.25).unwrap().min_256(), 64);
+    assert_eq!(SkinGate::new(1.0).unwrap().min_256(), 256);
 }
 
 #[test]

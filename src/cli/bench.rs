@@ -512,6 +512,10 @@ mod haar {
         roi: Option<cascade::Rect>,
         roi_gpu_ms: Option<f64>,
         roi_faces: usize,
+        /// The skin gate (`SkinGate`, FAST_MIN_SKIN) alone and with the
+        /// variance floor: (faces, GPU ms, CPU twin ms).
+        skin_gate: (usize, f64, Option<f64>),
+        skin_and_floor: (usize, f64, Option<f64>),
         /// Each kernel alone (ms), and survivors after stage 0 and each stage group.
         profile: Vec<(String, f64)>,
         survivors: Vec<u32>,
@@ -611,6 +615,34 @@ mod haar {
                     }
                 }
             }
+            // The skin gate, alone and with the variance floor.
+            let gate = cascade::SkinGate::new(cascade::FAST_MIN_SKIN)?;
+            let gated = |cascade: &Cascade, gc: &mut GpuCascade| -> anyhow::Result<(usize, f64, Option<f64>)> {
+                gc.set_skin_gate(&gpu, Some(gate))?;
+                let (mut n, mut ms) = (0, Vec::new());
+                for i in 0..args.warmup + args.frames {
+                    let t = Instant::now();
+                    let raw = gc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?;
+                    n = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS).len();
+                    if i >= args.warmup {
+                        ms.push(t.elapsed().as_secs_f64() * 1e3);
+                    }
+                }
+                gc.set_skin_gate(&gpu, None)?;
+                let mut cpu = Vec::new();
+                for _ in 0..args.haar_cpu_frames {
+                    let t = Instant::now();
+                    let raw = cascade::cpu::detect_raw_rgb_gated(cascade, &rgb, w, h, &params, &gate)?;
+                    let cn = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS).len();
+                    cpu.push(t.elapsed().as_secs_f64() * 1e3);
+                    if cn != n {
+                        anyhow::bail!("{w}x{h} skin gate: the CPU twin found {cn} faces, the GPU {n}");
+                    }
+                }
+                Ok((n, median(&mut ms), (!cpu.is_empty()).then(|| median(&mut cpu))))
+            };
+            let skin_gate = gated(&c, &mut gc)?;
+            let skin_and_floor = gated(&fc, &mut fgc)?;
             let prof = gc.profile_rgb(&gpu, &rgb, w, h, &params)?;
             results.push(HaarResult {
                 width: w,
@@ -625,6 +657,8 @@ mod haar {
                 roi,
                 roi_gpu_ms: roi.map(|_| median(&mut roi_ms)),
                 roi_faces,
+                skin_gate,
+                skin_and_floor,
                 profile: prof.steps,
                 survivors: prof.survivors,
             });
@@ -654,6 +688,13 @@ mod haar {
             );
             if let (Some(r), Some(ms)) = (res.roi, res.roi_gpu_ms) {
                 println!("  region of interest {r:?} around the first face: {} faces; GPU {ms:.1} ms/frame", res.roi_faces);
+            }
+            for (what, (n, ms, cpu)) in [("skin gate", res.skin_gate), ("skin gate + min stddev", res.skin_and_floor)] {
+                let cpu = cpu.map_or("-".to_owned(), |v| format!("{v:.1}"));
+                println!(
+                    "  {what} (min skin {}): {n} faces; GPU {ms:.1} ms/frame; CPU twin {cpu} ms/frame",
+                    cascade::FAST_MIN_SKIN
+                );
             }
             println!("  each kernel alone (ms, wall clock):");
             for (step, ms) in &res.profile {

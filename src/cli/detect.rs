@@ -47,7 +47,11 @@ pub struct Args {
     /// this many gray levels (default with --fast: FAST_MIN_STDDEV).
     #[arg(long)]
     min_stddev: Option<f64>,
-    /// Fast mode with the default variance floor.
+    /// Fast mode: also reject windows with less than this share of skin
+    /// pixels (0..1; default with --fast: FAST_MIN_SKIN). For colour cameras.
+    #[arg(long)]
+    min_skin: Option<f64>,
+    /// Fast mode with the default variance floor and skin gate.
     #[arg(long)]
     fast: bool,
     /// Search only this region X,Y,W,H (grown by its size on every side),
@@ -84,10 +88,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         min_size: (args.min_size, args.min_size),
         max_size: args.max_size.map(|m| (m, m)),
     };
+    let gate = args.min_skin.or(args.fast.then_some(cascade::FAST_MIN_SKIN)).map(cascade::SkinGate::new).transpose()?;
     let mut gpu_state: Option<(Gpu, GpuCascade)> = None;
     if !args.cpu {
         let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone() })?;
-        let gc = GpuCascade::new(&gpu, &c)?;
+        let mut gc = GpuCascade::new(&gpu, &c)?;
+        gc.set_skin_gate(&gpu, gate)?;
         gpu_state = Some((gpu, gc));
     }
     let options = SourceOptions { size: args.size.as_deref().map(parse_size).transpose()?, fps: args.fps };
@@ -111,6 +117,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     Some((gpu, gc)) => {
                         gc.detect_raw_rgb(gpu, &rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
                     }
+                    None if let Some(gate) = &gate => cascade::cpu::detect_raw_rgb_gated(&c, &rgb, w, h, &params, gate)
+                        .with_context(|| format!("{input} frame {}", frame.index))?,
                     None => {
                         let mut gray = vec![0u8; (w * h) as usize];
                         marionette_engine::pyramid::cpu::rgb_to_gray(&rgb, w, h, &mut gray)?;

@@ -166,16 +166,52 @@ pub fn window_rect(level: &ScaleLevel, x: u32, y: u32) -> Rect {
     [x0, y0, (x1 - x0).max(0), (y1 - y0).max(0)]
 }
 
+/// The skin gate's input on the CPU: the frame's skin integral
+/// ([`crate::skin::cpu::integral`], stride `width + 1`) and the threshold
+/// ([`super::SkinGate::min_256`]).
+#[derive(Debug, Clone, Copy)]
+pub struct SkinCounts<'a> {
+    pub integral: &'a [u32],
+    pub width: u32,
+    pub min_256: u32,
+}
+
+impl SkinCounts<'_> {
+    /// `first_skin`'s test (cascade.wgsl `skin_ok`): does the rect OpenCV
+    /// reports for window (x, y) of `level` hold enough skin?
+    pub fn passes(&self, level: &ScaleLevel, x: u32, y: u32) -> bool {
+        let [x0, y0, w, h] = window_rect(level, x, y);
+        if w <= 0 || h <= 0 {
+            return false;
+        }
+        let stride = self.width as usize + 1;
+        let p0 = y0 as usize * stride + x0 as usize;
+        let (w, h) = (w as usize, h as usize);
+        let at = |i: usize| self.integral.get(i).copied().unwrap_or(0);
+        let n = at(p0).wrapping_sub(at(p0 + w)).wrapping_sub(at(p0 + h * stride)).wrapping_add(at(p0 + h * stride + w));
+        256 * u64::from(n) >= u64::from(self.min_256) * (w * h) as u64
+    }
+}
+
 /// Scans one layer as OpenCV's `CascadeClassifierInvoker`: rows and columns
 /// step by `ystep`, and a window that fails stage 0 makes the scan skip
 /// the next one. Appends each accepted window's origin.
 pub fn scan_layer(c: &Cascade, level: &ScaleLevel, layer: &Layer<'_>, out: &mut Vec<(u32, u32)>) {
+    scan_layer_gated(c, level, layer, None, out);
+}
+
+/// [`scan_layer`] with the fast mode's skin gate: a window with too little
+/// skin counts as flat (rejected, no skip).
+pub fn scan_layer_gated(c: &Cascade, level: &ScaleLevel, layer: &Layer<'_>, gate: Option<&SkinCounts<'_>>, out: &mut Vec<(u32, u32)>) {
     let step = level.ystep;
     let mut y = 0;
     while y < level.scan_height {
         let mut x = 0;
         while x < level.scan_width {
-            let r = eval_window(c, layer, x, y);
+            let r = match gate {
+                Some(g) if !g.passes(level, x, y) => REJECTED_FLAT,
+                _ => eval_window(c, layer, x, y),
+            };
             if r > 0 {
                 out.push((x, y));
             }
@@ -210,6 +246,21 @@ pub fn detect_raw_with<F>(
     width: u32,
     height: u32,
     params: &DetectParams,
+    make_layer: F,
+) -> Result<Vec<Rect>, CascadeError>
+where
+    F: FnMut(&ScaleLevel) -> Result<LayerImages, CascadeError>,
+{
+    detect_raw_gated_with(c, width, height, params, None, make_layer)
+}
+
+/// [`detect_raw_with`] with the fast mode's skin gate.
+pub fn detect_raw_gated_with<F>(
+    c: &Cascade,
+    width: u32,
+    height: u32,
+    params: &DetectParams,
+    gate: Option<&SkinCounts<'_>>,
     mut make_layer: F,
 ) -> Result<Vec<Rect>, CascadeError>
 where
@@ -220,7 +271,7 @@ where
     for level in scale_levels(c, width, height, params)? {
         let imgs = make_layer(&level)?;
         origins.clear();
-        scan_layer(c, &level, &imgs.view(), &mut origins);
+        scan_layer_gated(c, &level, &imgs.view(), gate, &mut origins);
         out.extend(origins.iter().map(|&(x, y)| window_rect(&level, x, y)));
     }
     Ok(out)
@@ -278,6 +329,36 @@ fn check_gray(gray: &[u8], width: u32, height: u32) -> Result<(), CascadeError> 
 pub fn detect_raw(c: &Cascade, gray: &[u8], width: u32, height: u32, params: &DetectParams) -> Result<Vec<Rect>, CascadeError> {
     check_gray(gray, width, height)?;
     detect_raw_with(c, width, height, params, |l| make_layer(c, gray, width, height, l))
+}
+
+/// Raw candidates of a packed RGB8 frame with the fast mode's skin gate,
+/// all on the CPU: gray ([`crate::pyramid::cpu::rgb_to_gray`]), the skin
+/// mask and its integral (the skin kernel's CPU twin), then the gated scan.
+pub fn detect_raw_rgb_gated(
+    c: &Cascade,
+    rgb: &[u8],
+    width: u32,
+    height: u32,
+    params: &DetectParams,
+    gate: &super::SkinGate,
+) -> Result<Vec<Rect>, CascadeError> {
+    if width == 0 || height == 0 {
+        return Err(CascadeError::Image { width, height, reason: "empty image".into() });
+    }
+    if rgb.len() != width as usize * height as usize * 3 {
+        return Err(CascadeError::Image {
+            width,
+            height,
+            reason: format!("{} RGB bytes (want {})", rgb.len(), width as usize * height as usize * 3),
+        });
+    }
+    let mut gray = vec![0u8; width as usize * height as usize];
+    crate::pyramid::cpu::rgb_to_gray(rgb, width, height, &mut gray)?;
+    let raw = crate::skin::cpu::color_bits(rgb, width, height, &gate.skin);
+    let bits = if gate.skin.morphology { crate::skin::cpu::morph_bits(&raw, width, height) } else { raw };
+    let integral = crate::skin::cpu::integral(&bits, width, height);
+    let counts = SkinCounts { integral: &integral, width, min_256: gate.min_256() };
+    detect_raw_gated_with(c, width, height, params, Some(&counts), |l| make_layer(c, &gray, width, height, l))
 }
 
 /// `CascadeClassifier::detectMultiScale` of a gray image on the CPU.

@@ -9,8 +9,9 @@
 use wgpu::util::DeviceExt;
 
 use super::cpu::LayerImages;
-use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, Tree, scale_levels, to_fixed};
+use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, Tree, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
+use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
 
 const WG: u32 = 64;
@@ -192,6 +193,19 @@ pub fn specialise(src: &str, baked: &str) -> Result<String, GpuError> {
     Ok(format!("{}{}{}", &src[..begin], baked, &src[end..]))
 }
 
+/// `cascade.wgsl` specialised for `cascade` (its first stages baked).
+fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
+    let src = crate::shaders::ALL
+        .iter()
+        .find(|(n, _)| *n == "cascade.wgsl")
+        .map(|(_, s)| *s)
+        .ok_or_else(|| GpuError::Shader { label: "cascade".into(), message: "cascade.wgsl not registered".into() })?;
+    match baked_stages(cascade, BAKED_STUMPS) {
+        Some(b) => specialise(src, &b),
+        None => Ok(src.to_owned()),
+    }
+}
+
 /// How stages are grouped between compactions: stage 0 runs on every
 /// window, then groups that grow as the survivors thin out.
 pub fn stage_groups(nstages: u32) -> Vec<(u32, u32)> {
@@ -216,7 +230,8 @@ struct Params {
     count_out: u32,
     capacity: u32,
     args_slot: u32,
-    _pad: [u32; 2],
+    skin_min: u32,
+    _pad: u32,
 }
 
 /// Buffers sized for one frame geometry.
@@ -231,6 +246,8 @@ struct Plan {
     counts: wgpu::Buffer,
     args: wgpu::Buffer,
     first_bg: wgpu::BindGroup,
+    /// `first_skin`'s bind group (with the gate's skin integral), when gated.
+    first_skin_bg: Option<wgpu::BindGroup>,
     scan_bg: wgpu::BindGroup,
     /// (prepare, stages) bind groups of each stage group.
     group_bgs: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
@@ -252,6 +269,8 @@ pub struct Profile {
 pub struct GpuCascade {
     cascade: Cascade,
     words: wgpu::Buffer,
+    /// The specialised shader (kept for the skin gate's pipeline).
+    module: wgpu::ShaderModule,
     first: wgpu::ComputePipeline,
     scan: wgpu::ComputePipeline,
     stages: wgpu::ComputePipeline,
@@ -265,6 +284,17 @@ pub struct GpuCascade {
     pyramid: Option<Pyramid>,
     /// The RGB frame of [`GpuCascade::detect_raw_rgb`] (rebuilt on a size change).
     frame: Option<GpuFrame>,
+    /// The fast mode's skin gate, when set ([`GpuCascade::set_skin_gate`]).
+    gate: Option<Gate>,
+}
+
+/// The skin gate's kernels and its mask (made for the frame size of the plan).
+#[derive(Debug)]
+struct Gate {
+    params: SkinGate,
+    skin: Skin,
+    first_skin: wgpu::ComputePipeline,
+    mask: Option<SkinMask>,
 }
 
 fn dims(n: u32) -> (u32, u32) {
@@ -275,15 +305,7 @@ fn dims(n: u32) -> (u32, u32) {
 
 impl GpuCascade {
     pub fn new(gpu: &Gpu, cascade: &Cascade) -> Result<Self, CascadeError> {
-        let src = crate::shaders::ALL
-            .iter()
-            .find(|(n, _)| *n == "cascade.wgsl")
-            .map(|(_, s)| *s)
-            .ok_or_else(|| GpuError::Shader { label: "cascade".into(), message: "cascade.wgsl not registered".into() })?;
-        let src = match baked_stages(cascade, BAKED_STUMPS) {
-            Some(b) => specialise(src, &b)?,
-            None => src.to_owned(),
-        };
+        let src = shader_source(cascade)?;
         let t = std::time::Instant::now();
         let module = gpu.shader("cascade", &src)?;
         let words = gpu.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -299,12 +321,42 @@ impl GpuCascade {
             stages: gpu.compute_pipeline("cascade stages", &module, "stages")?,
             prepare: gpu.compute_pipeline("cascade prepare", &module, "prepare")?,
             compile_ms: t.elapsed().as_secs_f64() * 1e3,
+            module,
             groups: stage_groups(cascade.stages.len() as u32),
             plan: None,
             pyramid: None,
             frame: None,
+            gate: None,
         })
     }
+
+    /// Turns the fast mode's skin gate on (or off with `None`): windows with
+    /// less skin than `gate.min_fraction` are rejected before stage 0. The
+    /// skin kernel runs on the frame first, in the same submission. Applies
+    /// to [`GpuCascade::detect_raw_frame`] and [`GpuCascade::detect_raw_rgb`].
+    pub fn set_skin_gate(&mut self, gpu: &Gpu, gate: Option<SkinGate>) -> Result<(), CascadeError> {
+        self.plan = None;
+        self.pyramid = None;
+        self.gate = match (gate, self.gate.take()) {
+            (None, _) => None,
+            (Some(params), Some(g)) => Some(Gate { params, mask: None, ..g }),
+            (Some(params), None) => {
+                Some(Gate {
+                    params,
+                    skin: Skin::new(gpu)?,
+                    first_skin: gpu.compute_pipeline("cascade first_skin", &self.module, "first_skin")?,
+                    mask: None,
+                })
+            }
+        };
+        Ok(())
+    }
+
+    /// The skin gate in use.
+    pub fn skin_gate(&self) -> Option<&SkinGate> {
+        self.gate.as_ref().map(|g| &g.params)
+    }
+
 
     pub fn cascade(&self) -> &Cascade {
         &self.cascade
@@ -341,10 +393,12 @@ impl GpuCascade {
         }
         let mut meta: Vec<u32> = vec![levels.len() as u32, 0, 0, 0];
         let (mut windows, mut rows) = (0u32, 0u32);
+        let wh = |w: u32, h: u32| (w & 0xffff) | (h << 16);
         for (l, o) in levels.iter().zip(&offsets) {
             let cols = l.scan_width.div_ceil(l.ystep);
             let nrows = l.scan_height.div_ceil(l.ystep);
-            meta.extend([o.sum, o.sqsum, o.tilted, o.stride, cols, nrows, l.ystep, windows, rows, 0, 0, 0]);
+            meta.extend([o.sum, o.sqsum, o.tilted, o.stride, cols, nrows, l.ystep, windows, rows]);
+            meta.extend([l.scale.to_bits(), wh(l.win_width, l.win_height), wh(l.image_width, l.image_height)]);
             windows += cols * nrows;
             rows += nrows;
         }
@@ -377,13 +431,27 @@ impl GpuCascade {
                 entries.iter().map(|(b, buf)| wgpu::BindGroupEntry { binding: *b, resource: buf.as_entire_binding() }).collect();
             dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("cascade"), layout: &pipe.get_bind_group_layout(0), entries: &e })
         };
-        let p0 = uniform(Params { stage_from: 0, stage_to: 1, count_in: 0, count_out: 0, capacity, args_slot: 0, _pad: [0; 2] });
+        let skin_min = self.gate.as_ref().map_or(0, |g| g.params.min_256());
+        let p0 = uniform(Params { stage_from: 0, stage_to: 1, count_in: 0, count_out: 0, capacity, args_slot: 0, skin_min, _pad: 0 });
+        // The gate's mask, for the frame size of these levels.
+        let image = levels.first().map_or((0, 0), |l| (l.image_width, l.image_height));
+        if let Some(g) = self.gate.as_mut()
+            && g.mask.as_ref().is_none_or(|m| (m.width(), m.height()) != image)
+        {
+            g.mask = Some(SkinMask::new(gpu, image.0, image.1, &g.params.skin)?);
+        }
         let (first_bg, scan_bg) = gpu.scoped(|| {
             (
                 bg(&self.first, &[(1, &ii), (2, &layers), (3, &self.words), (4, &flags)]),
                 bg(&self.scan, &[(0, &p0), (2, &layers), (4, &flags), (6, &lists[0]), (7, &counts)]),
             )
         })?;
+        let first_skin_bg = match self.gate.as_ref() {
+            Some(Gate { first_skin, mask: Some(mask), .. }) => Some(gpu.scoped(|| {
+                bg(first_skin, &[(0, &p0), (1, &ii), (2, &layers), (3, &self.words), (4, &flags), (9, mask.integral())])
+            })?),
+            _ => None,
+        };
         let mut group_bgs = Vec::new();
         for (g, &(from, to)) in self.groups.iter().enumerate() {
             let g32 = g as u32;
@@ -394,7 +462,8 @@ impl GpuCascade {
                 count_out: g32 + 1,
                 capacity,
                 args_slot: g32,
-                _pad: [0; 2],
+                skin_min,
+                _pad: 0,
             });
             let (src, dst) = (&lists[g % 2], &lists[(g + 1) % 2]);
             let pair = gpu.scoped(|| {
@@ -415,6 +484,7 @@ impl GpuCascade {
             counts,
             args,
             first_bg,
+            first_skin_bg,
             scan_bg,
             group_bgs,
             capacity,
@@ -431,6 +501,9 @@ impl GpuCascade {
         levels: &[ScaleLevel],
         layers: &[LayerImages],
     ) -> Result<Vec<Rect>, CascadeError> {
+        if self.gate.is_some() {
+            return Err(GpuError::Input { kernel: "cascade", reason: "the skin gate needs the frame: use detect_raw_frame".into() }.into());
+        }
         self.ensure_plan(gpu, levels)?;
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() })?;
         for (imgs, o) in layers.iter().zip(&plan.offsets) {
@@ -495,6 +568,12 @@ impl GpuCascade {
         self.ensure_pyramid(gpu, frame, levels)?;
         let pyr = self.pyramid.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no pyramid".into() })?;
         let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("detect") });
+        if let Some(Gate { skin, mask: Some(mask), .. }) = self.gate.as_ref() {
+            let binding = skin.bind(gpu, frame, mask)?;
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("skin gate"), timestamp_writes: None });
+            skin.record(&mut pass, &binding);
+            skin.record_integral(&mut pass, &binding);
+        }
         pyr.encode(gpu, &mut enc, frame)?;
         Ok(enc)
     }
@@ -629,8 +708,16 @@ impl GpuCascade {
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade"), timestamp_writes: None });
             let (x, y) = dims(plan.total_windows);
-            pass.set_pipeline(&self.first);
-            pass.set_bind_group(0, &plan.first_bg, &[]);
+            match (self.gate.as_ref(), plan.first_skin_bg.as_ref()) {
+                (Some(g), Some(bg)) => {
+                    pass.set_pipeline(&g.first_skin);
+                    pass.set_bind_group(0, bg, &[]);
+                }
+                _ => {
+                    pass.set_pipeline(&self.first);
+                    pass.set_bind_group(0, &plan.first_bg, &[]);
+                }
+            }
             pass.dispatch_workgroups(x, y, 1);
             let (x, y) = dims(plan.total_rows);
             pass.set_pipeline(&self.scan);

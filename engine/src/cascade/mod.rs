@@ -209,6 +209,37 @@ impl Cascade {
     }
 }
 
+/// The fast mode's skin gate: a window is scanned only when at least
+/// `min_fraction` of its pixels (its rect in the frame, as OpenCV reports
+/// it) are skin under `skin` (the skin kernel's mask, morphology included).
+/// Windows below it are rejected before stage 0, as flat windows are. The
+/// GPU counts skin with the skin kernel's integral ([`crate::skin::Skin::
+/// record_integral`]); the CPU twin with [`crate::skin::cpu::integral`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SkinGate {
+    pub min_fraction: f64,
+    pub skin: crate::skin::SkinParams,
+}
+
+/// The fast mode's default skin fraction ([`SkinGate`]), chosen on the
+/// shared photos (engine/tests/cascade_fast.rs prints the sweep).
+pub const FAST_MIN_SKIN: f64 = 0.25;
+
+impl SkinGate {
+    pub fn new(min_fraction: f64) -> Result<Self, CascadeError> {
+        if !(0.0..=1.0).contains(&min_fraction) {
+            return Err(CascadeError::Params(format!("minimum skin fraction {min_fraction} must be in 0..=1")));
+        }
+        Ok(Self { min_fraction, skin: crate::skin::SkinParams::default() })
+    }
+
+    /// The threshold in 1/256ths as both sides test it: a window of `area`
+    /// pixels passes when `256 * skin >= min_256 * area`.
+    pub fn min_256(&self) -> u32 {
+        (self.min_fraction * 256.0).ceil().clamp(0.0, 256.0) as u32
+    }
+}
+
 /// The part of a `width` x `height` frame a region-of-interest search scans:
 /// `roi` (x, y, w, h) grown by `margin` of its size on every side, clipped to
 /// the frame, and snapped outward to multiples of 16 pixels (so that a
