@@ -4,7 +4,10 @@
 // Buffers
 //   ii       : every layer's integral images (sum, sqsum, tilted), u32 mod 2^32
 //   layers   : per-layer meta (see Layer) after a small header
-//   cascade  : the cascade flattened to u32 words (see engine/src/cascade/gpu.rs)
+//   cascade  : this pass's stages of the cascade flattened to u32 words, in a
+//              uniform buffer (engine/src/cascade/gpu.rs `stage_words`):
+//              llvmpipe reads a storage word at a per-invocation address
+//              lane by lane (~5 ns), a uniform one with a plain gather
 //   flags    : one word per grid window after `first`: 0 = flat (rejected by
 //              the variance test), 1 = failed stage 0, else the bits of the
 //              variance normalisation factor (passed stage 0)
@@ -77,13 +80,27 @@ const H_NODES: u32 = 10u;
 const H_LEAVES: u32 = 11u;
 const H_FEATS: u32 = 12u;
 const H_SUBSETS: u32 = 13u;
+const H_STAGE_BASE: u32 = 14u; // the first stage these words hold
 
 const WG: u32 = 64u;
+
+// CASCADE SHAPE BEGIN
+// What this shader evaluates: GpuCascade::new replaces these two lines
+// (engine/src/cascade/gpu.rs `shape_consts`) so that the compiler drops the
+// code of the other kind. llvmpipe runs both sides of a branch under a lane
+// mask, even a uniform one; with constants the untaken side is gone.
+const LBP: bool = false;     // an LBP cascade (else Haar)
+const TILTED: bool = true;   // a Haar cascade with tilted features
+// CASCADE SHAPE END
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> ii: array<u32>;
 @group(0) @binding(2) var<storage, read> layers: Layers;
-@group(0) @binding(3) var<storage, read> cascade: array<u32>;
+@group(0) @binding(3) var<uniform> cascade: array<vec4<u32>, 4096>; // gpu.rs UNIFORM_WORDS / 4
+
+fn cw(i: u32) -> u32 {
+    return cascade[i >> 2u][i & 3u];
+}
 
 // ---------------------------------------------------------------- integers
 
@@ -205,22 +222,31 @@ fn tilted_sum(ofs: u32, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) 
     return ii[p0] - ii[p1] - ii[p2] + ii[p3];
 }
 
+// Either kind of rect sum with one set of reads: the corners are selected.
+fn any_sum(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32, tilted: bool) -> u32 {
+    let ofs = select(l.sum_ofs, l.tilt_ofs, tilted);
+    let p0 = u32(base + y * stride + x) + ofs;
+    let p1 = select(p0 + u32(w), u32(base + (y + h) * stride + (x - h)) + ofs, tilted);
+    let p2 = select(p0 + u32(h * stride), u32(base + (y + w) * stride + (x + w)) + ofs, tilted);
+    let p3 = select(p0 + u32(h * stride + w), u32(base + (y + w + h) * stride + (x + w - h)) + ofs, tilted);
+    return ii[p0] - ii[p1] - ii[p2] + ii[p3];
+}
+
 fn haar_value(l: Layer, base: i32, fi: u32) -> f32 {
-    let f = cascade[H_FEATS] + fi * 16u;
+    let f = cw(H_FEATS) + fi * 16u;
     let stride = i32(l.stride);
-    let tilted = cascade[f + 15u] != 0u;
     var v = 0.0;
     for (var r = 0u; r < 3u; r++) {
-        let wt = bitcast<f32>(cascade[f + 12u + r]);
+        let wt = bitcast<f32>(cw(f + 12u + r));
         if r == 2u && wt == 0.0 { break; }
         let q = f + 4u * r;
-        let x = bitcast<i32>(cascade[q]);
-        let y = bitcast<i32>(cascade[q + 1u]);
-        let w = bitcast<i32>(cascade[q + 2u]);
-        let h = bitcast<i32>(cascade[q + 3u]);
+        let x = bitcast<i32>(cw(q));
+        let y = bitcast<i32>(cw(q + 1u));
+        let w = bitcast<i32>(cw(q + 2u));
+        let h = bitcast<i32>(cw(q + 3u));
         var s: u32;
-        if tilted {
-            s = tilted_sum(l.tilt_ofs, base, stride, x, y, w, h);
+        if TILTED {
+            s = any_sum(l, base, stride, x, y, w, h, cw(f + 15u) != 0u);
         } else {
             s = rect_sum(l.sum_ofs, base, stride, x, y, w, h);
         }
@@ -234,11 +260,11 @@ fn lbp_cell(l: Layer, base: i32, x: i32, y: i32, w: i32, h: i32) -> i32 {
 }
 
 fn lbp_code(l: Layer, base: i32, fi: u32) -> u32 {
-    let f = cascade[H_FEATS] + fi * 4u;
-    let x = bitcast<i32>(cascade[f]);
-    let y = bitcast<i32>(cascade[f + 1u]);
-    let w = bitcast<i32>(cascade[f + 2u]);
-    let h = bitcast<i32>(cascade[f + 3u]);
+    let f = cw(H_FEATS) + fi * 4u;
+    let x = bitcast<i32>(cw(f));
+    let y = bitcast<i32>(cw(f + 1u));
+    let w = bitcast<i32>(cw(f + 2u));
+    let h = bitcast<i32>(cw(f + 3u));
     let c = lbp_cell(l, base, x + w, y + h, w, h);
     var code = 0u;
     code |= select(0u, 128u, lbp_cell(l, base, x, y, w, h) >= c);
@@ -254,11 +280,11 @@ fn lbp_code(l: Layer, base: i32, fi: u32) -> u32 {
 
 // 0 = flat (rejected), else the normalisation factor (1.0 for LBP).
 fn variance_norm(l: Layer, base: i32) -> f32 {
-    if cascade[H_KIND] == 1u { return 1.0; }
-    let nx = bitcast<i32>(cascade[H_NORM_X]);
-    let ny = bitcast<i32>(cascade[H_NORM_X + 1u]);
-    let nw = bitcast<i32>(cascade[H_NORM_X + 2u]);
-    let nh = bitcast<i32>(cascade[H_NORM_X + 3u]);
+    if LBP { return 1.0; }
+    let nx = bitcast<i32>(cw(H_NORM_X));
+    let ny = bitcast<i32>(cw(H_NORM_X + 1u));
+    let nw = bitcast<i32>(cw(H_NORM_X + 2u));
+    let nh = bitcast<i32>(cw(H_NORM_X + 3u));
     let stride = i32(l.stride);
     let s = bitcast<i32>(rect_sum(l.sum_ofs, base, stride, nx, ny, nw, nh));
     let sq = rect_sum(l.sq_ofs, base, stride, nx, ny, nw, nh);
@@ -267,7 +293,7 @@ fn variance_norm(l: Layer, base: i32) -> f32 {
     let b = mul_wide(sa, sa);
     if le64u(a, b) { return 0.0; }
     let n = sub64(a, b);
-    if le64u(n, vec2<u32>(cascade[H_FLAT_LO], cascade[H_FLAT_HI])) { return 0.0; }
+    if le64u(n, vec2<u32>(cw(H_FLAT_LO), cw(H_FLAT_HI))) { return 0.0; }
     return rsqrt_rn(n);
 }
 
@@ -284,41 +310,40 @@ fn baked_stage(l: Layer, base: i32, vnf: f32, si: u32) -> u32 {
 
 // The first failed stage in [from, to), or `to` if all pass.
 fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 {
-    let lbp = cascade[H_KIND] == 1u;
-    let st0 = cascade[H_STAGES];
-    let tr0 = cascade[H_TREES];
-    let nd0 = cascade[H_NODES];
-    let lv0 = cascade[H_LEAVES];
+    let st0 = cw(H_STAGES);
+    let tr0 = cw(H_TREES);
+    let nd0 = cw(H_NODES);
+    let lv0 = cw(H_LEAVES);
     for (var si = first_stage; si < to; si++) {
         let baked = baked_stage(l, base, vnf, si);
         if baked == 0u { return si; }
         if baked == 1u { continue; }
-        let st = st0 + si * 4u;
-        let first = cascade[st];
-        let ntrees = cascade[st + 1u];
+        let st = st0 + (si - cw(H_STAGE_BASE)) * 4u;
+        let first = cw(st);
+        let ntrees = cw(st + 1u);
         var sum = vec2<u32>(0u, 0u);
         for (var t = first; t < first + ntrees; t++) {
-            let first_node = cascade[tr0 + t * 2u];
-            let first_leaf = cascade[tr0 + t * 2u + 1u];
+            let first_node = cw(tr0 + t * 2u);
+            let first_leaf = cw(tr0 + t * 2u + 1u);
             var idx = 0i;
             loop {
                 let nd = nd0 + (first_node + u32(idx)) * 4u;
-                let fi = cascade[nd];
+                let fi = cw(nd);
                 var go_left: bool;
-                if lbp {
+                if LBP {
                     let code = lbp_code(l, base, fi);
-                    let word = cascade[cascade[H_SUBSETS] + cascade[nd + 1u] * 8u + (code >> 5u)];
+                    let word = cw(cw(H_SUBSETS) + cw(nd + 1u) * 8u + (code >> 5u));
                     go_left = (word & (1u << (code & 31u))) != 0u;
                 } else {
-                    go_left = haar_value(l, base, fi) * vnf < bitcast<f32>(cascade[nd + 1u]);
+                    go_left = haar_value(l, base, fi) * vnf < bitcast<f32>(cw(nd + 1u));
                 }
-                idx = select(bitcast<i32>(cascade[nd + 3u]), bitcast<i32>(cascade[nd + 2u]), go_left);
+                idx = select(bitcast<i32>(cw(nd + 3u)), bitcast<i32>(cw(nd + 2u)), go_left);
                 if idx <= 0 { break; }
             }
             let lf = lv0 + (first_leaf + u32(-idx)) * 2u;
-            sum = add64(sum, vec2<u32>(cascade[lf], cascade[lf + 1u]));
+            sum = add64(sum, vec2<u32>(cw(lf), cw(lf + 1u)));
         }
-        if !ge64s(sum, vec2<u32>(cascade[st + 2u], cascade[st + 3u])) {
+        if !ge64s(sum, vec2<u32>(cw(st + 2u), cw(st + 3u))) {
             return si;
         }
     }

@@ -1,9 +1,12 @@
 //! The cascade shader specialised for each opencv-data cascade (its first
 //! stump stages baked in as constants) parses and validates with naga, and
-//! bakes what it should: stump stages only, within the budget.
+//! bakes what it should: stump stages only, within the budget. So does the
+//! whole specialisation (shape constants too) of every cascade.
 
 use marionette_engine::cascade::Cascade;
-use marionette_engine::cascade::gpu::{BAKED_STUMPS, baked_stages, specialise};
+use marionette_engine::cascade::gpu::{
+    BAKED_STUMPS, UNIFORM_WORDS, baked_stages, shader_source, specialise, stage_words, uniform_stage_groups,
+};
 
 #[test]
 fn every_specialised_cascade_shader_validates() {
@@ -20,9 +23,28 @@ fn every_specialised_cascade_shader_validates() {
     }
     files.sort();
     let src = marionette_engine::shaders::source("cascade.wgsl").unwrap();
+    let validate = |path: &std::path::Path, full: &str| {
+        let module =
+            naga::front::wgsl::parse_str(full).unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
+    };
     let mut baked_any = 0;
     for path in &files {
         let c = Cascade::from_file(path).unwrap();
+        validate(path, &shader_source(&c).unwrap());
+        // The stage groups cover every stage in order, stage 0 alone first,
+        // and each group's data fits one uniform buffer.
+        let groups = uniform_stage_groups(&c).unwrap();
+        assert_eq!(groups[0], (0, 1), "{}", path.display());
+        assert_eq!(groups.last().unwrap().1 as usize, c.stages.len(), "{}", path.display());
+        for (g, pair) in groups.iter().zip(groups.iter().skip(1)) {
+            assert_eq!(g.1, pair.0, "{}: {groups:?}", path.display());
+        }
+        for &(a, b) in &groups {
+            assert!(a < b && stage_words(&c, a as usize, b as usize).len() <= UNIFORM_WORDS, "{}: {a}..{b}", path.display());
+        }
         let Some(baked) = baked_stages(&c, BAKED_STUMPS) else {
             eprintln!("{}: nothing baked", path.display());
             continue;
@@ -35,12 +57,7 @@ fn every_specialised_cascade_shader_validates() {
         assert!(c.trees[..c.stages[stages - 1].first_tree as usize + c.stages[stages - 1].ntrees as usize]
             .iter()
             .all(|t| t.node_count == 1));
-        let full = specialise(src, &baked).unwrap();
-        let module =
-            naga::front::wgsl::parse_str(&full).unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&full)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
-            .validate(&module)
-            .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(&full)));
+        validate(path, &specialise(src, &baked).unwrap());
         eprintln!("{}: {stages} stages, {stumps} stumps baked", path.display());
     }
     assert!(baked_any >= 5, "the stump cascades get baked stages ({baked_any})");

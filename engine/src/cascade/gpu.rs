@@ -55,9 +55,22 @@ pub fn pyramid_level(l: &ScaleLevel) -> crate::pyramid::cpu::Level {
     }
 }
 
+/// Words of one uniform buffer of cascade data: the shader's
+/// `array<vec4<u32>, 4096>` (64 KiB, the uniform binding limit).
+pub const UNIFORM_WORDS: usize = 16384;
+
 /// The cascade as the shader reads it (see the header constants in
 /// `cascade.wgsl`).
 pub fn cascade_words(c: &Cascade) -> Vec<u32> {
+    stage_words(c, 0, c.stages.len())
+}
+
+/// Stages `from..to` of the cascade as the shader reads them (the header
+/// constants in `cascade.wgsl`): the header (kind, variance limit, norm
+/// rect, section offsets, `from`), then those stages' records, and only the
+/// trees, nodes, leaves, features and LBP subsets they use, renumbered.
+/// Each stage group of [`GpuCascade`] reads its own, from a uniform buffer.
+pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
     let mut w = vec![0u32; 16];
     w[0] = u32::from(c.kind == FeatureKind::Lbp);
     w[1] = c.stages.len() as u32;
@@ -67,29 +80,56 @@ pub fn cascade_words(c: &Cascade) -> Vec<u32> {
     for k in 0..4 {
         w[4 + k] = nr[k] as u32;
     }
+    w[14] = from as u32;
+    let stages = c.stages.get(from..to).unwrap_or_default();
+    // The trees of these stages, and their nodes and leaves, are contiguous.
+    let (t0, t1) = match (stages.first(), stages.last()) {
+        (Some(a), Some(b)) => (a.first_tree as usize, (b.first_tree + b.ntrees) as usize),
+        _ => (0, 0),
+    };
+    let trees = c.trees.get(t0..t1).unwrap_or_default();
+    let (n0, n1) = trees.iter().fold((usize::MAX, 0), |(lo, hi), t| {
+        (lo.min(t.first_node as usize), hi.max((t.first_node + t.node_count) as usize))
+    });
+    let n0 = n0.min(n1);
+    let (l0, l1) = trees.iter().fold((usize::MAX, 0), |(lo, hi), t| {
+        (lo.min(t.first_leaf as usize), hi.max((t.first_leaf + t.node_count + 1) as usize))
+    });
+    let l0 = l0.min(l1);
+    let nodes = c.nodes.get(n0..n1).unwrap_or_default();
+    // Features and subsets are renumbered in order of first use.
+    let mut feats: Vec<u32> = Vec::new();
+    let mut feat_of = std::collections::HashMap::new();
+    for n in nodes {
+        feat_of.entry(n.feature).or_insert_with(|| {
+            feats.push(n.feature);
+            feats.len() as u32 - 1
+        });
+    }
     w[8] = w.len() as u32;
-    for (si, s) in c.stages.iter().enumerate() {
-        let t = c.stage_threshold_fixed(si);
-        w.extend([s.first_tree, s.ntrees, t as u32, (t >> 32) as u32]);
+    for (si, s) in stages.iter().enumerate() {
+        let t = c.stage_threshold_fixed(from + si);
+        w.extend([s.first_tree - t0 as u32, s.ntrees, t as u32, (t >> 32) as u32]);
     }
     w[9] = w.len() as u32;
-    for t in &c.trees {
-        w.extend([t.first_node, t.first_leaf]);
+    for t in trees {
+        w.extend([t.first_node - n0 as u32, t.first_leaf - l0 as u32]);
     }
     w[10] = w.len() as u32;
-    for n in &c.nodes {
-        let second = if c.kind == FeatureKind::Lbp { n.subset / 8 } else { n.threshold.to_bits() };
-        w.extend([n.feature, second, n.left as u32, n.right as u32]);
+    for (k, n) in nodes.iter().enumerate() {
+        let second = if c.kind == FeatureKind::Lbp { k as u32 } else { n.threshold.to_bits() };
+        w.extend([feat_of[&n.feature], second, n.left as u32, n.right as u32]);
     }
     w[11] = w.len() as u32;
-    for &l in &c.leaves {
+    for &l in c.leaves.get(l0..l1).unwrap_or_default() {
         let f = to_fixed(l);
         w.extend([f as u32, (f >> 32) as u32]);
     }
     w[12] = w.len() as u32;
     match c.kind {
         FeatureKind::Haar => {
-            for f in &c.haar {
+            for &fi in &feats {
+                let Some(f) = c.haar.get(fi as usize) else { continue };
                 for r in &f.rects {
                     w.extend(r.iter().map(|&v| v as u32));
                 }
@@ -98,13 +138,20 @@ pub fn cascade_words(c: &Cascade) -> Vec<u32> {
             }
         }
         FeatureKind::Lbp => {
-            for r in &c.lbp {
+            for &fi in &feats {
+                let Some(r) = c.lbp.get(fi as usize) else { continue };
                 w.extend(r.iter().map(|&v| v as u32));
             }
         }
     }
     w[13] = w.len() as u32;
-    w.extend(c.subsets.iter().map(|&v| v as u32));
+    // LBP subsets (8 words a node): this group's nodes, in node order.
+    if c.kind == FeatureKind::Lbp {
+        for n in nodes {
+            let s = n.subset as usize;
+            w.extend(c.subsets.get(s..s + 8).unwrap_or_default().iter().map(|&v| v as u32));
+        }
+    }
     w
 }
 
@@ -187,23 +234,71 @@ pub fn baked_stages(c: &Cascade, max_stumps: usize) -> Option<String> {
 /// `cascade.wgsl` with its `baked_stage` replaced by `baked` (the text between
 /// the BAKED STAGES markers).
 pub fn specialise(src: &str, baked: &str) -> Result<String, GpuError> {
-    let bad = || GpuError::Shader { label: "cascade".into(), message: "BAKED STAGES markers missing".into() };
-    let begin = src.find("// BAKED STAGES BEGIN").ok_or_else(bad)?;
-    let end = src.find("// BAKED STAGES END").ok_or_else(bad)?;
-    Ok(format!("{}{}{}", &src[..begin], baked, &src[end..]))
+    replace_block(src, "BAKED STAGES", baked)
 }
 
-/// `cascade.wgsl` specialised for `cascade` (its first stages baked).
-fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
+/// `cascade.wgsl` specialised for `cascade`: its shape constants
+/// ([`shape_consts`]) and its first stages baked ([`baked_stages`]).
+pub fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
     let src = crate::shaders::ALL
         .iter()
         .find(|(n, _)| *n == "cascade.wgsl")
         .map(|(_, s)| *s)
         .ok_or_else(|| GpuError::Shader { label: "cascade".into(), message: "cascade.wgsl not registered".into() })?;
+    let src = replace_block(src, "CASCADE SHAPE", &shape_consts(cascade))?;
     match baked_stages(cascade, BAKED_STUMPS) {
-        Some(b) => specialise(src, &b),
-        None => Ok(src.to_owned()),
+        Some(b) => specialise(&src, &b),
+        None => Ok(src),
     }
+}
+
+/// The `CASCADE SHAPE` constants of `cascade.wgsl` for `cascade`.
+pub fn shape_consts(c: &Cascade) -> String {
+    format!(
+        "const LBP: bool = {};\nconst TILTED: bool = {};\n",
+        c.kind == FeatureKind::Lbp,
+        c.kind == FeatureKind::Haar && c.has_tilted
+    )
+}
+
+/// `src` with the text between `// {name} BEGIN` and `// {name} END` replaced.
+fn replace_block(src: &str, name: &str, with: &str) -> Result<String, GpuError> {
+    let bad = || GpuError::Shader { label: "cascade".into(), message: format!("{name} markers missing") };
+    let (b, e) = (format!("// {name} BEGIN"), format!("// {name} END"));
+    let begin = src.find(&b).ok_or_else(bad)? + b.len();
+    let end = src.find(&e).ok_or_else(bad)?;
+    Ok(format!("{}\n{with}{}", &src[..begin], &src[end..]))
+}
+
+/// [`stage_groups`], each group cut further where its data
+/// ([`stage_words`]) would not fit one uniform buffer. Fails for a stage
+/// that does not fit alone.
+pub fn uniform_stage_groups(c: &Cascade) -> Result<Vec<(u32, u32)>, CascadeError> {
+    let fits = |from: u32, to: u32| stage_words(c, from as usize, to as usize).len() <= UNIFORM_WORDS;
+    let mut out = Vec::new();
+    for (from, to) in std::iter::once((0, 1.min(c.stages.len() as u32))).chain(stage_groups(c.stages.len() as u32)) {
+        let mut a = from;
+        while a < to {
+            let mut b = a + 1;
+            if !fits(a, b) {
+                return Err(GpuError::Input {
+                    kernel: "cascade",
+                    reason: format!(
+                        "{}: stage {a} needs {} words of uniform data, more than one uniform buffer ({UNIFORM_WORDS}) holds",
+                        c.source,
+                        stage_words(c, a as usize, b as usize).len()
+                    ),
+                }
+                .into());
+            }
+            while b < to && fits(a, b + 1) {
+                b += 1;
+            }
+            out.push((a, b));
+            a = b;
+        }
+    }
+    Ok(out)
 }
 
 /// How stages are grouped between compactions: stage 0 runs on every
@@ -268,7 +363,9 @@ pub struct Profile {
 #[derive(Debug)]
 pub struct GpuCascade {
     cascade: Cascade,
-    words: wgpu::Buffer,
+    /// Each stage group's cascade data ([`stage_words`]) in a uniform
+    /// buffer of its own: stage 0 (for `first`), then each of `groups`.
+    words: Vec<wgpu::Buffer>,
     /// The specialised shader (kept for the skin gate's pipeline).
     module: wgpu::ShaderModule,
     first: wgpu::ComputePipeline,
@@ -308,11 +405,25 @@ impl GpuCascade {
         let src = shader_source(cascade)?;
         let t = std::time::Instant::now();
         let module = gpu.shader("cascade", &src)?;
-        let words = gpu.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some("cascade words"),
-            contents: bytemuck::cast_slice(&cascade_words(cascade)),
-            usage: wgpu::BufferUsages::STORAGE,
-        });
+        // Stage 0 (for `first`), then the groups of the `stages` passes.
+        let mut all_groups = uniform_stage_groups(cascade)?;
+        if all_groups.is_empty() {
+            return Err(CascadeError::Params(format!("{}: a cascade without stages", cascade.source)));
+        }
+        let groups = all_groups.split_off(1.min(all_groups.len()));
+        let words = all_groups
+            .iter()
+            .chain(&groups)
+            .map(|&(from, to)| {
+                let mut w = stage_words(cascade, from as usize, to as usize);
+                w.resize(UNIFORM_WORDS, 0);
+                gpu.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                    label: Some("cascade words"),
+                    contents: bytemuck::cast_slice(&w),
+                    usage: wgpu::BufferUsages::UNIFORM,
+                })
+            })
+            .collect::<Vec<_>>();
         Ok(Self {
             cascade: cascade.clone(),
             words,
@@ -322,7 +433,7 @@ impl GpuCascade {
             prepare: gpu.compute_pipeline("cascade prepare", &module, "prepare")?,
             compile_ms: t.elapsed().as_secs_f64() * 1e3,
             module,
-            groups: stage_groups(cascade.stages.len() as u32),
+            groups,
             plan: None,
             pyramid: None,
             frame: None,
@@ -442,13 +553,13 @@ impl GpuCascade {
         }
         let (first_bg, scan_bg) = gpu.scoped(|| {
             (
-                bg(&self.first, &[(1, &ii), (2, &layers), (3, &self.words), (4, &flags)]),
+                bg(&self.first, &[(1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags)]),
                 bg(&self.scan, &[(0, &p0), (2, &layers), (4, &flags), (6, &lists[0]), (7, &counts)]),
             )
         })?;
         let first_skin_bg = match self.gate.as_ref() {
             Some(Gate { first_skin, mask: Some(mask), .. }) => Some(gpu.scoped(|| {
-                bg(first_skin, &[(0, &p0), (1, &ii), (2, &layers), (3, &self.words), (4, &flags), (9, mask.integral())])
+                bg(first_skin, &[(0, &p0), (1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags), (9, mask.integral())])
             })?),
             _ => None,
         };
@@ -469,7 +580,7 @@ impl GpuCascade {
             let pair = gpu.scoped(|| {
                 (
                     bg(&self.prepare, &[(0, &p), (7, &counts), (8, &args)]),
-                    bg(&self.stages, &[(0, &p), (1, &ii), (2, &layers), (3, &self.words), (5, src), (6, dst), (7, &counts)]),
+                    bg(&self.stages, &[(0, &p), (1, &ii), (2, &layers), (3, &self.words[g + 1]), (5, src), (6, dst), (7, &counts)]),
                 )
             })?;
             group_bgs.push(pair);
