@@ -59,13 +59,15 @@ struct Counts {
     n: array<atomic<u32>, 16>,
 }
 
-// layers[0..4] = (n_layers, total_windows, total_rows, 0), then Layer structs.
+// layers[0..4] = (n_layers, total_windows, total_rows, 0), then Layer structs
+// (at most 255: gpu.rs refuses more). A uniform buffer, for the reason given
+// at `cascade`.
 struct Layers {
     n_layers: u32,
     total_windows: u32,
     total_rows: u32,
     _pad: u32,
-    layer: array<Layer>,
+    layer: array<Layer, 255>,
 }
 
 // Cascade header word indices.
@@ -95,7 +97,7 @@ const TILTED: bool = true;   // a Haar cascade with tilted features
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> ii: array<u32>;
-@group(0) @binding(2) var<storage, read> layers: Layers;
+@group(0) @binding(2) var<uniform> layers: Layers;
 @group(0) @binding(3) var<uniform> cascade: array<vec4<u32>, 4096>; // gpu.rs UNIFORM_WORDS / 4
 
 fn cw(i: u32) -> u32 {

@@ -515,6 +515,8 @@ impl GpuCascade {
         }
         meta[1] = windows;
         meta[2] = rows;
+        // The shader's uniform `Layers` holds 255 layers of 12 words.
+        meta.resize(4 + 255 * 12, 0);
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
         let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
             dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: size.max(16), usage, mapped_at_creation: false })
@@ -523,7 +525,7 @@ impl GpuCascade {
         let layers = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("cascade layers"),
             contents: bytemuck::cast_slice(&meta),
-            usage: wgpu::BufferUsages::STORAGE,
+            usage: wgpu::BufferUsages::UNIFORM,
         });
         let capacity = windows.max(1);
         let flags = buf("cascade flags", u64::from(windows) * 4, storage);
