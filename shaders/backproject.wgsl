@@ -48,14 +48,19 @@ struct Params {
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> frame: array<u32>;
 @group(0) @binding(2) var<storage, read> mask: array<u32>;
-// A uniform buffer, not storage: llvmpipe loads a storage word at a
-// per-invocation address lane by lane (about 5 ns each), a uniform one with
-// a plain gather (under 1 ns). TABLE_WORDS * 4 bytes fits the 64 KiB limit.
+// TABLES BEGIN
+// Where the tables live depends on the adapter (engine/src/backproject.rs
+// `TableSpace`, which replaces this block): on CPU adapters a uniform buffer,
+// because llvmpipe loads a storage word at a per-invocation address lane by
+// lane (about 5 ns each) and a uniform one with a plain gather (under 1 ns);
+// on GPUs a storage buffer, because their constant caches serialise the
+// per-pixel addresses of a lookup. TABLE_WORDS * 4 bytes fits 64 KiB.
 @group(0) @binding(3) var<uniform> tables: array<vec4<u32>, 3136>; // TABLE_WORDS / 4
 
 fn table(i: u32) -> u32 {
     return tables[i >> 2u][i & 3u];
 }
+// TABLES END
 @group(0) @binding(4) var<storage, read_write> prob: array<u32>;
 
 // round(n / d) for d > 0 where n / d is never a tie: floor((2n + d) / (2d)),

@@ -391,10 +391,47 @@ pub struct BackProjector {
     no_mask: wgpu::Buffer,
 }
 
+/// Where the shader reads its lookup tables from (see `backproject.wgsl`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableSpace {
+    /// A uniform buffer: for CPU adapters (lavapipe), where uniform reads at
+    /// per-invocation addresses are a plain gather and storage reads are not.
+    Uniform,
+    /// A storage buffer: for GPUs, whose constant caches serialise divergent
+    /// uniform reads.
+    Storage,
+}
+
+impl TableSpace {
+    pub fn for_adapter(gpu: &Gpu) -> Self {
+        if gpu.report().is_software() { Self::Uniform } else { Self::Storage }
+    }
+
+    /// `backproject.wgsl` with its TABLES block for this space.
+    pub fn shader(self) -> Result<String, GpuError> {
+        let bad = || GpuError::Shader { label: "backproject.wgsl".into(), message: "TABLES markers missing".into() };
+        let begin = SHADER.find("// TABLES BEGIN").ok_or_else(bad)?;
+        let end = SHADER.find("// TABLES END").ok_or_else(bad)?;
+        Ok(match self {
+            Self::Uniform => SHADER.to_owned(),
+            Self::Storage => format!(
+                "{}@group(0) @binding(3) var<storage, read> tables: array<u32>;\n\nfn table(i: u32) -> u32 {{\n    return tables[i];\n}}\n{}",
+                &SHADER[..begin],
+                &SHADER[end..]
+            ),
+        })
+    }
+}
+
 impl BackProjector {
+    /// A projector reading its tables from the space that suits the adapter.
     pub fn new(gpu: &Gpu, params: HistParams) -> Result<Self, GpuError> {
+        Self::with_space(gpu, params, TableSpace::for_adapter(gpu))
+    }
+
+    pub fn with_space(gpu: &Gpu, params: HistParams, space: TableSpace) -> Result<Self, GpuError> {
         params.check()?;
-        let module = gpu.shader("backproject.wgsl", SHADER)?;
+        let module = gpu.shader("backproject.wgsl", &space.shader()?)?;
         let project = gpu.compute_pipeline("backproject", &module, "back_project")?;
         let histogram = gpu.compute_pipeline("backproject", &module, "histogram")?;
         let dev = gpu.device();
@@ -406,13 +443,13 @@ impl BackProjector {
         let tables = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("backproject tables"),
             contents: bytemuck::cast_slice(&words),
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
         });
         let uniform = |label| {
             dev.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size: size_of::<Params>() as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         };

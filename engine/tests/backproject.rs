@@ -3,7 +3,7 @@
 //! drawn blob against the blob's true centre, size and angle.
 #![expect(clippy::unwrap_used, reason = "test helpers: a failing step fails the test")]
 
-use marionette_engine::backproject::{cpu as bp, BackProjection, BackProjector, HistParams, HsModel};
+use marionette_engine::backproject::{cpu as bp, BackProjection, BackProjector, HistParams, HsModel, TableSpace};
 use marionette_engine::camshift::{cpu as cs, CamShift, Criteria, Job, Window};
 use marionette_engine::testing::{shared_dir, test_gpu};
 use marionette_engine::{Gpu, GpuFrame};
@@ -61,12 +61,29 @@ fn upload_mask(gpu: &Gpu, mask: &[u8]) -> wgpu::Buffer {
     buf
 }
 
-/// Histogram (GPU vs CPU), model, back-projection (GPU vs CPU) of one frame.
+/// Histogram (GPU vs CPU), model, back-projection (GPU vs CPU) of one
+/// frame, with the tables in either buffer space.
 fn check_frame(gpu: &Gpu, rgb: &[u8], w: u32, h: u32, region: Window, mask: Option<&[u8]>, params: HistParams) -> Vec<u8> {
+    let want = check_frame_in(gpu, rgb, w, h, region, mask, params, TableSpace::Uniform);
+    assert_eq!(check_frame_in(gpu, rgb, w, h, region, mask, params, TableSpace::Storage), want);
+    want
+}
+
+#[expect(clippy::too_many_arguments, reason = "a test helper")]
+fn check_frame_in(
+    gpu: &Gpu,
+    rgb: &[u8],
+    w: u32,
+    h: u32,
+    region: Window,
+    mask: Option<&[u8]>,
+    params: HistParams,
+    space: TableSpace,
+) -> Vec<u8> {
     let frame = GpuFrame::new(gpu, w, h).unwrap();
     frame.upload(gpu, rgb).unwrap();
     let mask_buf = mask.map(|m| upload_mask(gpu, m));
-    let mut proj = BackProjector::new(gpu, params).unwrap();
+    let mut proj = BackProjector::with_space(gpu, params, space).unwrap();
     let gpu_counts = proj.histogram(gpu, &frame, mask_buf.as_ref(), region).unwrap();
     let cpu_counts = bp::histogram(rgb, w, h, region, mask, &params).unwrap();
     assert_eq!(gpu_counts, cpu_counts, "histogram counts");
@@ -263,5 +280,16 @@ fn camshift_converges_onto_a_drawn_blob() {
         let want = (90.0 + angle) % 180.0;
         let d = (f64::from(r.angle) - want).abs();
         assert!(d.min(180.0 - d) <= 2.0, "angle {} want {want}", r.angle);
+    }
+}
+
+#[test]
+fn both_table_spaces_validate() {
+    for space in [TableSpace::Uniform, TableSpace::Storage] {
+        let src = space.shader().unwrap();
+        let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{space:?}: {}", e.emit_to_string(&src)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{space:?}: {}", e.emit_to_string(&src)));
     }
 }
