@@ -803,6 +803,22 @@ pub mod cpu {
         out
     }
 
+    /// The skin integral of a byte mask (nonzero = skin), in the layout of
+    /// [`integral`]: equal to it for the byte mask of the same bits.
+    pub fn byte_integral(mask: &[u8], width: u32, height: u32) -> Vec<u32> {
+        let (w, h) = (width as usize, height as usize);
+        let stride = w + 1;
+        let mut out = vec![0u32; stride * (h + 1)];
+        for (y, row) in mask.chunks_exact(w.max(1)).take(h).enumerate() {
+            let mut acc = 0u32;
+            for (x, &v) in row.iter().enumerate() {
+                acc += u32::from(v != 0);
+                out[(y + 1) * stride + x + 1] = out[y * stride + x + 1] + acc;
+            }
+        }
+        out
+    }
+
     /// `skin_expand`: bits -> one byte a pixel, 0 or 255.
     pub fn expand(bits: &[u32], width: u32, height: u32) -> Vec<u8> {
         let wpr = words_per_row(width);

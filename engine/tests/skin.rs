@@ -233,7 +233,9 @@ fn skin_integral_gpu_matches_cpu_twin_and_brute_force() {
         let bits = if p.morphology { cpu::morph_bits(&raw, w, h) } else { raw };
         let twin = cpu::integral(&bits, w, h);
         assert_eq!(got, twin, "{w}x{h} {p:?}");
-        assert_eq!(twin, naive_integral(&cpu::skin_mask(&rgb, w, h, &p), w, h), "{w}x{h} {p:?}");
+        let bytes = cpu::skin_mask(&rgb, w, h, &p);
+        assert_eq!(twin, naive_integral(&bytes, w, h), "{w}x{h} {p:?}");
+        assert_eq!(cpu::byte_integral(&bytes, w, h), twin, "{w}x{h} {p:?}");
     }
 }
 

@@ -361,6 +361,25 @@ pub fn detect_raw_rgb_gated(
     detect_raw_gated_with(c, width, height, params, Some(&counts), |l| make_layer(c, &gray, width, height, l))
 }
 
+/// `detectMultiScale` of a gray image with the fast mode's skin gate, the
+/// skin counted by `counts` (the frame's skin integral, e.g. from the skin
+/// mask a tracker already has: [`crate::skin::cpu::byte_integral`]).
+pub fn detect_gated(
+    c: &Cascade,
+    gray: &[u8],
+    width: u32,
+    height: u32,
+    params: &DetectParams,
+    counts: &SkinCounts<'_>,
+) -> Result<Vec<Rect>, CascadeError> {
+    check_gray(gray, width, height)?;
+    if counts.width != width || counts.integral.len() != (width as usize + 1) * (height as usize + 1) {
+        return Err(CascadeError::Image { width, height, reason: format!("a skin integral of {} words", counts.integral.len()) });
+    }
+    let raw = detect_raw_gated_with(c, width, height, params, Some(counts), |l| make_layer(c, gray, width, height, l))?;
+    Ok(group_rectangles(&raw, params.min_neighbors, super::GROUP_EPS))
+}
+
 /// `CascadeClassifier::detectMultiScale` of a gray image on the CPU.
 pub fn detect(c: &Cascade, gray: &[u8], width: u32, height: u32, params: &DetectParams) -> Result<Vec<Rect>, CascadeError> {
     let raw = detect_raw(c, gray, width, height, params)?;

@@ -5,7 +5,10 @@
 //!
 //! A cascade fires now and then on texture; a face the tracker will follow
 //! must also be skin, so boxes whose central part holds too little skin
-//! (from the frame's skin mask) are dropped.
+//! (from the frame's skin mask) are dropped. The cascade itself runs with
+//! the engine's skin gate (`cascade::SkinGate`): windows with less than a
+//! quarter of skin are never evaluated, which makes the full-frame search
+//! several times faster on a person in a room.
 
 use std::path::Path;
 
@@ -25,13 +28,17 @@ pub struct HaarFaces {
     pub params: DetectParams,
     /// Least share of skin pixels in the middle half of a face box.
     pub min_skin: f64,
+    /// The skin gate of the cascade: least share of skin in a window
+    /// (0 = off).
+    pub gate: f64,
     gray: Vec<u8>,
+    skin: Vec<u8>,
 }
 
 impl HaarFaces {
     pub fn new(cascade: Cascade) -> Self {
         let params = DetectParams { min_size: (24, 24), ..DetectParams::default() };
-        Self { cascade, params, min_skin: 0.25, gray: Vec::new() }
+        Self { cascade, params, min_skin: 0.25, gate: cascade::FAST_MIN_SKIN, gray: Vec::new(), skin: Vec::new() }
     }
 
     /// The cascade at `explicit`, else `$MARIONETTE_CASCADE`, else the
@@ -93,7 +100,20 @@ impl FaceFinder for HaarFaces {
         if aw < win_w || ah < win_h {
             return Ok(Vec::new());
         }
-        let found = cascade::cpu::detect(&self.cascade, &self.gray, aw, ah, &self.params)?;
+        let found = if self.gate > 0.0 && skin.len() == w as usize * h as usize {
+            self.skin.clear();
+            for y in area.y..area.y + area.height {
+                let row = y as usize * w as usize + area.x as usize;
+                let px = skin.get(row..row + aw as usize).ok_or_else(|| HostError::Invalid("skin mask smaller than the frame".into()))?;
+                self.skin.extend_from_slice(px);
+            }
+            let integral = marionette_engine::skin::cpu::byte_integral(&self.skin, aw, ah);
+            let min_256 = cascade::SkinGate::new(self.gate)?.min_256();
+            let counts = cascade::cpu::SkinCounts { integral: &integral, width: aw, min_256 };
+            cascade::cpu::detect_gated(&self.cascade, &self.gray, aw, ah, &self.params, &counts)?
+        } else {
+            cascade::cpu::detect(&self.cascade, &self.gray, aw, ah, &self.params)?
+        };
         let mut faces: Vec<(Rect, f64)> = found
             .iter()
             .map(|f| Rect::new(f[0] + area.x, f[1] + area.y, f[2], f[3]))
