@@ -5,6 +5,15 @@
 //! stages run on the survivors only, each through `dispatch_workgroups_
 //! indirect` sized by the previous group's atomic count. All passes of a
 //! frame go in one submission; only the final candidate list is read back.
+//!
+//! The shader is specialised per cascade (its kind as constants, its first
+//! stump stages baked in), and each pass reads its stages from a uniform
+//! buffer of its own ([`stage_words`], [`uniform_stage_groups`]): every
+//! invocation of a pass is at the same stage and tree (only the nodes of
+//! multi-node trees and the leaf differ), which GPUs' constant caches
+//! broadcast, and on llvmpipe a
+//! uniform read is a gather where a storage read is a per-lane loop
+//! (`cargo run --release -p marionette-engine --example load_costs`).
 
 use wgpu::util::DeviceExt;
 
@@ -118,7 +127,7 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
     w[10] = w.len() as u32;
     for (k, n) in nodes.iter().enumerate() {
         let second = if c.kind == FeatureKind::Lbp { k as u32 } else { n.threshold.to_bits() };
-        w.extend([feat_of[&n.feature], second, n.left as u32, n.right as u32]);
+        w.extend([feat_of.get(&n.feature).copied().unwrap_or_default(), second, n.left as u32, n.right as u32]);
     }
     w[11] = w.len() as u32;
     for &l in c.leaves.get(l0..l1).unwrap_or_default() {
