@@ -40,7 +40,8 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> table: array<Level>;
+// A uniform buffer, as in pyramid.wgsl (at most 255 levels).
+@group(0) @binding(1) var<uniform> table: array<Level, 255>;
 @group(0) @binding(2) var<storage, read> levels: array<u32>;
 // Every level's sum, squared sum and tilted tables, at the level's
 // sum_off / sq_off / tilt_off (the cascade's packed integral buffer).

@@ -58,7 +58,9 @@ const ONE: u32 = 256u;
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> frame: array<u32>;
 @group(0) @binding(2) var<storage, read_write> gray: array<u32>;
-@group(0) @binding(3) var<storage, read> table: array<Level>;
+// A uniform buffer (at most 255 levels, engine/src/pyramid.rs pads it): on
+// llvmpipe a uniform read is a gather, a storage read a per-lane loop.
+@group(0) @binding(3) var<uniform> table: array<Level, 255>;
 @group(0) @binding(4) var<storage, read> taps: array<u32>;
 @group(0) @binding(5) var<storage, read_write> levels: array<u32>;
 
@@ -103,35 +105,27 @@ fn gray_byte(i: u32) -> u32 {
 
 // Horizontal pass of source row `r` at tap `t`, in 8.8 fixed point.
 fn h_sample(r: u32, t: u32) -> u32 {
+    // Straight-line for every kind of tap (llvmpipe runs both sides of a
+    // branch): First is offset 0 and Last its offset, both with c1 = 0, so
+    // the second read is weighted 0 (and clamped into the row).
     let base = r * params.width;
-    let offset = t & 0xffffu;
     let kind = t >> 25u;
-    if (kind == TAP_LERP) {
-        let c1 = (t >> 16u) & 0x1ffu;
-        return (ONE - c1) * gray_byte(base + offset) + c1 * gray_byte(base + offset + 1u);
-    }
-    if (kind == TAP_FIRST) {
-        return gray_byte(base) << COEF_BITS;
-    }
-    return gray_byte(base + offset) << COEF_BITS;
+    let off = select(t & 0xffffu, 0u, kind == TAP_FIRST);
+    let c1 = select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP);
+    let off1 = min(off + 1u, params.width - 1u);
+    return (ONE - c1) * gray_byte(base + off) + c1 * gray_byte(base + off1);
 }
 
 fn resize_pixel(xt: u32, yt: u32) -> u32 {
+    // The same for the vertical tap: a First or Last row alone has c1 = 0,
+    // and (h * ONE + 2^15) >> 16 = (h + 2^7) >> 8 is its rounding.
     let kind = yt >> 25u;
-    var v: u32;
-    if (kind == TAP_LERP) {
-        let o = yt & 0xffffu;
-        let c1 = (yt >> 16u) & 0x1ffu;
-        let acc = h_sample(o, xt) * (ONE - c1) + h_sample(o + 1u, xt) * c1;
-        v = (acc + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS);
-    } else {
-        var r = 0u;
-        if (kind == TAP_LAST) {
-            r = params.height - 1u;
-        }
-        v = (h_sample(r, xt) + (1u << (COEF_BITS - 1u))) >> COEF_BITS;
-    }
-    return min(v, 255u);
+    let lerp = kind == TAP_LERP;
+    let r0 = select(select(0u, params.height - 1u, kind == TAP_LAST), yt & 0xffffu, lerp);
+    let c1 = select(0u, (yt >> 16u) & 0x1ffu, lerp);
+    let r1 = min(r0 + 1u, params.height - 1u);
+    let acc = h_sample(r0, xt) * (ONE - c1) + h_sample(r1, xt) * c1;
+    return min((acc + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
 }
 
 // One invocation per word of `levels`: 4 pixels of one level.

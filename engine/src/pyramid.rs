@@ -105,7 +105,13 @@ fn input(reason: String) -> GpuError {
     GpuError::Input { kernel: "pyramid", reason }
 }
 
+/// Most levels a pyramid has (the shaders' uniform level table).
+pub const MAX_LEVELS: usize = 255;
+
 fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -> Result<Layout, GpuError> {
+    if levels.len() > MAX_LEVELS {
+        return Err(input(format!("{} levels, at most {MAX_LEVELS}", levels.len())));
+    }
     if offsets.len() != levels.len() {
         return Err(input(format!("{} table offsets for {} levels", offsets.len(), levels.len())));
     }
@@ -297,12 +303,10 @@ impl Pyramid {
         let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
         };
-        // Storage arrays may not be empty: pad with one zero entry.
+        // The shaders' uniform `array<Level, MAX_LEVELS>`: padded to its size.
         let mut table_words = layout.table.clone();
-        if table_words.is_empty() {
-            table_words.push(bytemuck::Zeroable::zeroed());
-        }
-        let table = init("pyramid levels table", bytemuck::cast_slice(&table_words), wgpu::BufferUsages::STORAGE);
+        table_words.resize(MAX_LEVELS, bytemuck::Zeroable::zeroed());
+        let table = init("pyramid levels table", bytemuck::cast_slice(&table_words), wgpu::BufferUsages::UNIFORM);
         let mut taps = layout.taps.clone();
         if taps.is_empty() {
             taps.push(0);

@@ -600,6 +600,8 @@ mod haar {
                 cascade::cpu::detect(&fc, &g, w, h, &params)?;
                 fast_cpu_ms.push(t.elapsed().as_secs_f64() * 1e3);
             }
+            // The GPU's candidate order varies (atomic appends): pick the same face every run.
+            faces.sort_unstable();
             let roi = faces.first().and_then(|f| cascade::search_region(*f, 1.0, w, h));
             let (mut roi_ms, mut roi_faces) = (Vec::new(), 0);
             if let Some(r) = roi {
