@@ -75,10 +75,11 @@ pub struct Args {
     /// Pick the adapter whose name contains this (else WGPU_ADAPTER_NAME).
     #[arg(long)]
     adapter: Option<String>,
-    /// `--stages haar`: the photo resized to each size (default
-    /// ../shared/faces/images/feat_multi_face.png, else a synthetic frame).
+    /// `--stages haar`: the first frame of this source (a photo, a Y4M,
+    /// `synth[:SCRIPT]`, ...), resized to each size (default
+    /// ../shared/faces/images/feat_multi_face.png, else `synth`).
     #[arg(long)]
-    haar_image: Option<std::path::PathBuf>,
+    haar_image: Option<String>,
     /// `--stages haar`: where the frames are saved as PNG for OpenCV's side
     /// (engine/benches/opencv_cascade.py).
     #[arg(long, default_value = "target")]
@@ -522,20 +523,15 @@ mod haar {
     }
 
     fn frame(args: &Args, w: u32, h: u32) -> anyhow::Result<(Vec<u8>, String)> {
-        let default = marionette_engine::testing::shared_dir().map(|d| d.join("faces/images/feat_multi_face.png"));
-        let path = args.haar_image.clone().or(default.filter(|p| p.is_file()));
-        let (rgb, name) = match path {
-            Some(p) => {
-                let img = image::open(&p).with_context(|| format!("cannot read {}", p.display()))?.to_rgb8();
-                (image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle), p.display().to_string())
-            }
-            None => {
-                let mut src = marionette_host::synth::SynthSource::open("synth", Some((w, h)), None)?;
-                let f = marionette_host::source::FrameSource::next_frame(&mut src)?.context("synth gave no frame")?;
-                let img = image::RgbImage::from_raw(w, h, f.rgb).context("synth frame size")?;
-                (img, "synth frame 0".to_owned())
-            }
-        };
+        let default = marionette_engine::testing::shared_dir()
+            .map(|d| d.join("faces/images/feat_multi_face.png"))
+            .filter(|p| p.is_file())
+            .map(|p| p.display().to_string());
+        let name = args.haar_image.clone().or(default).unwrap_or_else(|| "synth".to_owned());
+        let mut source = marionette_host::source::open_source(&name, &marionette_host::source::SourceOptions::default())?;
+        let f = source.next_frame()?.with_context(|| format!("{name} gave no frame"))?;
+        let img = image::RgbImage::from_raw(f.width, f.height, f.rgb).with_context(|| format!("{name}: frame size"))?;
+        let rgb = image::imageops::resize(&img, w, h, image::imageops::FilterType::Triangle);
         std::fs::create_dir_all(&args.haar_save).with_context(|| format!("cannot create {}", args.haar_save.display()))?;
         let out = args.haar_save.join(format!("haar_bench_{w}x{h}.png"));
         rgb.save(&out).with_context(|| format!("cannot write {}", out.display()))?;
