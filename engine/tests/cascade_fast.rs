@@ -135,6 +135,30 @@ fn skin_gate_keeps_the_faces_of_the_plain_mode() {
             s[5] += graw.len();
         }
     }
+    // The whole fast mode (`detect --fast`): the variance floor and the gate.
+    let floor = c.with_min_stddev(FAST_MIN_STDDEV).unwrap();
+    let gate = SkinGate::new(FAST_MIN_SKIN).unwrap();
+    let mut both = [0usize; 4];
+    for path in photos(&dir) {
+        let (px, w, h) = rgb(&path);
+        if !is_colour(&px) {
+            continue;
+        }
+        let (g, _, _) = gray(&path);
+        let plain = cpu::detect(&c, &g, w, h, &params()).unwrap();
+        let raw = cpu::detect_raw_rgb_gated(&floor, &px, w, h, &params(), &gate).unwrap();
+        let ours = marionette_engine::cascade::group_rectangles(&raw, 3, marionette_engine::cascade::GROUP_EPS);
+        both[0] += plain.len();
+        both[1] += matched(&plain, &ours);
+        both[2] += ours.len();
+        both[3] += matched(&ours, &plain);
+    }
+    eprintln!(
+        "min stddev {FAST_MIN_STDDEV} + min skin {FAST_MIN_SKIN}: plain faces found {}/{}, fast faces in plain {}/{}",
+        both[1], both[0], both[3], both[2]
+    );
+    assert!(both[1] as f64 >= 0.85 * both[0] as f64, "recall {}/{}", both[1], both[0]);
+    assert!(both[3] as f64 >= 0.95 * both[2] as f64, "precision {}/{}", both[3], both[2]);
     eprintln!("{gray_photos} gray photos left out");
     for (f, s) in fractions.iter().zip(&stats) {
         eprintln!(
