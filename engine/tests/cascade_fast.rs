@@ -52,6 +52,17 @@ fn matched(of: &[Rect], by: &[Rect]) -> usize {
     of.iter().filter(|r| by.iter().any(|s| iou(r, s) >= 0.7)).count()
 }
 
+/// Adds one photo to `s` = (plain faces, found by the fast mode, fast-mode
+/// faces, matched by plain, raw plain candidates, raw fast candidates).
+fn tally(s: &mut [usize; 6], plain: &[Rect], fast: &[Rect], raw_plain: usize, raw_fast: usize) {
+    s[0] += plain.len();
+    s[1] += matched(plain, fast);
+    s[2] += fast.len();
+    s[3] += matched(fast, plain);
+    s[4] += raw_plain;
+    s[5] += raw_fast;
+}
+
 #[test]
 fn variance_floor_keeps_the_faces_of_the_plain_mode() {
     let Some(dir) = shared_dir() else { return };
@@ -60,7 +71,6 @@ fn variance_floor_keeps_the_faces_of_the_plain_mode() {
     let sds: Vec<f64> =
         if std::env::var_os("FAST_SWEEP").is_some() { vec![8.0, 12.0, 16.0, 20.0, 24.0, 28.0] } else { vec![FAST_MIN_STDDEV] };
     let fast: Vec<Cascade> = sds.iter().map(|&sd| c.with_min_stddev(sd).unwrap()).collect();
-    // (plain faces, found by fast, fast faces, matched by plain, raw plain, raw fast)
     let mut stats = vec![[0usize; 6]; sds.len()];
     for path in photos(&dir) {
         let (g, w, h) = gray(&path);
@@ -69,13 +79,7 @@ fn variance_floor_keeps_the_faces_of_the_plain_mode() {
         for (k, f) in fast.iter().enumerate() {
             let fraw = cpu::detect_raw(f, &g, w, h, &params()).unwrap();
             let ours = marionette_engine::cascade::group_rectangles(&fraw, 3, marionette_engine::cascade::GROUP_EPS);
-            let s = &mut stats[k];
-            s[0] += plain.len();
-            s[1] += matched(&plain, &ours);
-            s[2] += ours.len();
-            s[3] += matched(&ours, &plain);
-            s[4] += raw.len();
-            s[5] += fraw.len();
+            tally(&mut stats[k], &plain, &ours, raw.len(), fraw.len());
         }
     }
     for (sd, s) in sds.iter().zip(&stats) {
@@ -110,7 +114,6 @@ fn skin_gate_keeps_the_faces_of_the_plain_mode() {
     // FAST_SWEEP=1 prints the sweep the default was chosen from.
     let fractions: Vec<f64> =
         if std::env::var_os("FAST_SWEEP").is_some() { vec![0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5] } else { vec![FAST_MIN_SKIN] };
-    // (plain faces, found by gated, gated faces, matched by plain, raw plain, raw gated)
     let mut stats = vec![[0usize; 6]; fractions.len()];
     let mut gray_photos = 0;
     for path in photos(&dir) {
@@ -126,19 +129,13 @@ fn skin_gate_keeps_the_faces_of_the_plain_mode() {
             let gate = SkinGate::new(f).unwrap();
             let graw = cpu::detect_raw_rgb_gated(&c, &px, w, h, &params(), &gate).unwrap();
             let ours = marionette_engine::cascade::group_rectangles(&graw, 3, marionette_engine::cascade::GROUP_EPS);
-            let s = &mut stats[k];
-            s[0] += plain.len();
-            s[1] += matched(&plain, &ours);
-            s[2] += ours.len();
-            s[3] += matched(&ours, &plain);
-            s[4] += raw.len();
-            s[5] += graw.len();
+            tally(&mut stats[k], &plain, &ours, raw.len(), graw.len());
         }
     }
     // The whole fast mode (`detect --fast`): the variance floor and the gate.
     let floor = c.with_min_stddev(FAST_MIN_STDDEV).unwrap();
     let gate = SkinGate::new(FAST_MIN_SKIN).unwrap();
-    let mut both = [0usize; 4];
+    let mut both = [0usize; 6];
     for path in photos(&dir) {
         let (px, w, h) = rgb(&path);
         if !is_colour(&px) {
@@ -148,10 +145,7 @@ fn skin_gate_keeps_the_faces_of_the_plain_mode() {
         let plain = cpu::detect(&c, &g, w, h, &params()).unwrap();
         let raw = cpu::detect_raw_rgb_gated(&floor, &px, w, h, &params(), &gate).unwrap();
         let ours = marionette_engine::cascade::group_rectangles(&raw, 3, marionette_engine::cascade::GROUP_EPS);
-        both[0] += plain.len();
-        both[1] += matched(&plain, &ours);
-        both[2] += ours.len();
-        both[3] += matched(&ours, &plain);
+        tally(&mut both, &plain, &ours, 0, raw.len());
     }
     eprintln!(
         "min stddev {FAST_MIN_STDDEV} + min skin {FAST_MIN_SKIN}: plain faces found {}/{}, fast faces in plain {}/{}",

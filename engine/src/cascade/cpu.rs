@@ -325,6 +325,21 @@ fn check_gray(gray: &[u8], width: u32, height: u32) -> Result<(), CascadeError> 
     Ok(())
 }
 
+/// A packed RGB8 frame of `width` x `height`, not empty.
+pub(crate) fn check_rgb(rgb: &[u8], width: u32, height: u32) -> Result<(), CascadeError> {
+    if width == 0 || height == 0 {
+        return Err(CascadeError::Image { width, height, reason: "empty image".into() });
+    }
+    if rgb.len() != width as usize * height as usize * 3 {
+        return Err(CascadeError::Image {
+            width,
+            height,
+            reason: format!("{} RGB bytes (want {})", rgb.len(), width as usize * height as usize * 3),
+        });
+    }
+    Ok(())
+}
+
 /// OpenCV's raw candidates (`minNeighbors` 0) of a gray image on the CPU.
 pub fn detect_raw(c: &Cascade, gray: &[u8], width: u32, height: u32, params: &DetectParams) -> Result<Vec<Rect>, CascadeError> {
     check_gray(gray, width, height)?;
@@ -342,16 +357,7 @@ pub fn detect_raw_rgb_gated(
     params: &DetectParams,
     gate: &super::SkinGate,
 ) -> Result<Vec<Rect>, CascadeError> {
-    if width == 0 || height == 0 {
-        return Err(CascadeError::Image { width, height, reason: "empty image".into() });
-    }
-    if rgb.len() != width as usize * height as usize * 3 {
-        return Err(CascadeError::Image {
-            width,
-            height,
-            reason: format!("{} RGB bytes (want {})", rgb.len(), width as usize * height as usize * 3),
-        });
-    }
+    check_rgb(rgb, width, height)?;
     let mut gray = vec![0u8; width as usize * height as usize];
     crate::pyramid::cpu::rgb_to_gray(rgb, width, height, &mut gray)?;
     let raw = crate::skin::cpu::color_bits(rgb, width, height, &gate.skin);

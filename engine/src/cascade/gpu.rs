@@ -664,16 +664,7 @@ impl GpuCascade {
         height: u32,
         params: &DetectParams,
     ) -> Result<Vec<Rect>, CascadeError> {
-        if width == 0 || height == 0 {
-            return Err(CascadeError::Image { width, height, reason: "empty image".into() });
-        }
-        if rgb.len() != width as usize * height as usize * 3 {
-            return Err(CascadeError::Image {
-                width,
-                height,
-                reason: format!("{} RGB bytes (want {})", rgb.len(), width as usize * height as usize * 3),
-            });
-        }
+        super::cpu::check_rgb(rgb, width, height)?;
         let frame = match self.frame.take() {
             Some(f) if f.width() == width && f.height() == height => f,
             _ => GpuFrame::new(gpu, width, height)?,
