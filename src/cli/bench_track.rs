@@ -32,6 +32,10 @@ struct PathResult {
     ms: f64,
     /// 1000 / ms.
     fps: f64,
+    /// The slowest timed frame (the periodic face re-detection in a region).
+    max_ms: f64,
+    /// The first frame: the face search over the whole frame (as after a loss).
+    first_ms: f64,
     /// Frames in which all three parts were estimated.
     all_parts: usize,
 }
@@ -71,20 +75,21 @@ fn render(width: u32, height: u32) -> anyhow::Result<Vec<Frame>> {
     (start..start + RENDERED).map(|i| Ok(performer.render(i)?.0)).collect()
 }
 
-/// Median ms per frame of `frames` tracked frames after `warmup`.
+/// Times `count` tracked frames after `warmup`.
 fn time_path(
+    path: &'static str,
     perception: &mut dyn Perception,
     frames: &[Frame],
     warmup: usize,
     count: usize,
-) -> anyhow::Result<(f64, usize)> {
+) -> anyhow::Result<PathResult> {
     let (w, h) = (frames[0].width, frames[0].height);
     let mut tracker = Tracker::new(w, h, TrackerConfig::default());
     let n = frames.len();
     let period = 2 * n - 2;
     let dt = 1.0 / 30.0;
     let mut ms = Vec::with_capacity(count);
-    let mut all = 0;
+    let (mut all, mut first_ms) = (0, 0.0);
     for k in 0..warmup + count {
         // Forwards then backwards, on a clock that keeps running.
         let at = |k: usize| {
@@ -98,12 +103,17 @@ fn time_path(
         let t0 = Instant::now();
         let line = tracker.step_ahead(perception, &frame, Some(&next))?;
         let elapsed = t0.elapsed().as_secs_f64() * 1e3;
+        if k == 0 {
+            first_ms = elapsed;
+        }
         if k >= warmup {
             ms.push(elapsed);
             all += usize::from(line.head.is_some() && line.right_hand.is_some() && line.left_hand.is_some());
         }
     }
-    Ok((super::bench::median(&mut ms), all))
+    let max_ms = ms.iter().copied().fold(0.0, f64::max);
+    let median = super::bench::median(&mut ms);
+    Ok(PathResult { path, ms: median, fps: 1e3 / median, max_ms, first_ms, all_parts: all })
 }
 
 pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: bool) -> anyhow::Result<()> {
@@ -116,11 +126,9 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
         let faces = face_finder(None)?;
         finder_name = faces.name();
         let mut gp = GpuPerception::new(gpu, w, h, faces)?;
-        let (ms, all) = time_path(&mut gp, &clip, warmup, frames).with_context(|| format!("GPU tracking at {w}x{h}"))?;
-        paths.push(PathResult { path: "gpu", ms, fps: 1e3 / ms, all_parts: all });
+        paths.push(time_path("gpu", &mut gp, &clip, warmup, frames).with_context(|| format!("GPU tracking at {w}x{h}"))?);
         let mut cp = CpuPerception::new(face_finder(None)?);
-        let (ms, all) = time_path(&mut cp, &clip, warmup, frames).with_context(|| format!("CPU tracking at {w}x{h}"))?;
-        paths.push(PathResult { path: "cpu-twins", ms, fps: 1e3 / ms, all_parts: all });
+        paths.push(time_path("cpu-twins", &mut cp, &clip, warmup, frames).with_context(|| format!("CPU tracking at {w}x{h}"))?);
         results.push(SizeResult { width: w, height: h, paths });
     }
     let r = gpu.report();
@@ -133,15 +141,18 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
     println!(
         "tracking loop (head + both hands, {finder_name} face finder): {frames} frames after {warmup} warm-up, 2 in flight; wall-clock medians"
     );
-    println!("{:<11} {:>10} {:>9} {:>9} {:>14}", "size", "path", "ms/frame", "fps", "3 parts seen");
+    println!("(max: the slowest timed frame, a periodic face re-detection; first: the whole-frame face search of frame 0)");
+    println!("{:<11} {:>10} {:>9} {:>9} {:>9} {:>9} {:>14}", "size", "path", "ms/frame", "fps", "max ms", "first ms", "3 parts seen");
     for res in &results {
         for p in &res.paths {
             println!(
-                "{:<11} {:>10} {:>9.3} {:>9.1} {:>14}",
+                "{:<11} {:>10} {:>9.3} {:>9.1} {:>9.1} {:>9.1} {:>14}",
                 format!("{}x{}", res.width, res.height),
                 p.path,
                 p.ms,
                 p.fps,
+                p.max_ms,
+                p.first_ms,
                 format!("{}/{frames}", p.all_parts)
             );
         }
