@@ -114,6 +114,18 @@ fn byte_of(w: u32, k: u32) -> u32 {
     return (w >> (8u * k)) & 0xffu;
 }
 
+// Pixels 4q..4q+3 (all inside the frame) as one word of probabilities.
+fn project_four(q: u32) -> u32 {
+    let w0 = frame[3u * q];
+    let w1 = frame[3u * q + 1u];
+    let w2 = frame[3u * q + 2u];
+    // bytes: w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3
+    return prob_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
+        | (prob_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
+        | (prob_of(byte_of(w1, 2u), byte_of(w1, 3u), byte_of(w2, 0u)) << 16u)
+        | (prob_of(byte_of(w2, 1u), byte_of(w2, 2u), byte_of(w2, 3u)) << 24u);
+}
+
 // Pixels 4q..4q+3 -> prob[q].
 fn project_word(q: u32) {
     // Masked out (no skin in these 4 pixels, most of a frame): 0 without
@@ -129,14 +141,7 @@ fn project_word(q: u32) {
     let first = q * 4u;
     var out = 0u;
     if first + 4u <= params.pixels {
-        let w0 = frame[3u * q];
-        let w1 = frame[3u * q + 1u];
-        let w2 = frame[3u * q + 2u];
-        // bytes: w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3
-        out = prob_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
-            | (prob_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
-            | (prob_of(byte_of(w1, 2u), byte_of(w1, 3u), byte_of(w2, 0u)) << 16u)
-            | (prob_of(byte_of(w2, 1u), byte_of(w2, 2u), byte_of(w2, 3u)) << 24u);
+        out = project_four(q);
     } else {
         // The last, partial group of a frame whose pixel count is not a multiple of 4.
         for (var k = 0u; first + k < params.pixels; k++) {
@@ -161,6 +166,43 @@ fn back_project(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation
         let q = base + k * WG;
         if q < words {
             project_word(q);
+        }
+    }
+}
+
+// ---------------------------------------------------------------- with a bit mask
+
+// The mask as bits (the skin kernel's SkinMask::mask_bits: rows of
+// ceil(width / 32) words, bit i of word w = pixel 32 w + i), for frames whose
+// width is a multiple of 4, so that a row's 32-pixel segment is 8 whole
+// output words. The host clears `prob` first: one invocation per mask word,
+// and a segment without skin (most of a frame) costs one read and no write.
+@group(0) @binding(6) var<storage, read> bits: array<u32>;
+
+// Bits 0..3 of `n` -> bytes 0..3 of 0 or 255.
+fn expand_nibble(n: u32) -> u32 {
+    return ((n * 0x00204081u) & 0x01010101u) * 0xffu;
+}
+
+@compute @workgroup_size(256)
+fn back_project_bits(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let id = (wid.y * params.groups_x + wid.x) * WG + lid;
+    let wpr = (params.width + 31u) / 32u;
+    if id >= wpr * (params.pixels / params.width) {
+        return;
+    }
+    let m = bits[id];
+    if m == 0u {
+        return;
+    }
+    let y = id / wpr;
+    let x0 = 32u * (id - y * wpr);
+    let q0 = (y * params.width + x0) / 4u;
+    let n = min(params.width - x0, 32u) / 4u;
+    for (var k = 0u; k < n; k++) {
+        let nib = (m >> (4u * k)) & 0xfu;
+        if nib != 0u {
+            prob[q0 + k] = project_four(q0 + k) & expand_nibble(nib);
         }
     }
 }

@@ -382,9 +382,11 @@ pub struct BackProjector {
     params: HistParams,
     model: Option<HsModel>,
     project: wgpu::ComputePipeline,
+    project_bits: wgpu::ComputePipeline,
     histogram: wgpu::ComputePipeline,
     tables: wgpu::Buffer,
     project_params: wgpu::Buffer,
+    bits_params: wgpu::Buffer,
     hist_params: wgpu::Buffer,
     counts: wgpu::Buffer,
     /// Bound as the mask when there is none (the shader does not read it).
@@ -433,6 +435,7 @@ impl BackProjector {
         params.check()?;
         let module = gpu.shader("backproject.wgsl", &space.shader()?)?;
         let project = gpu.compute_pipeline("backproject", &module, "back_project")?;
+        let project_bits = gpu.compute_pipeline("backproject bits", &module, "back_project_bits")?;
         let histogram = gpu.compute_pipeline("backproject", &module, "histogram")?;
         let dev = gpu.device();
         let mut words = vec![0u32; TABLE_WORDS as usize];
@@ -449,7 +452,7 @@ impl BackProjector {
             dev.create_buffer(&wgpu::BufferDescriptor {
                 label: Some(label),
                 size: size_of::<Params>() as u64,
-                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
             })
         };
@@ -469,9 +472,11 @@ impl BackProjector {
             params,
             model: None,
             project,
+            project_bits,
             histogram,
             tables,
             project_params: uniform("backproject params"),
+            bits_params: uniform("backproject bits params"),
             hist_params: uniform("histogram params"),
             counts,
             no_mask,
@@ -648,6 +653,67 @@ impl BackProjector {
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("backproject"), timestamp_writes: None });
         pass.set_pipeline(&self.project);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups(gx, gy, 1);
+        Ok(())
+    }
+
+    /// Records the back-projection of `frame` into `out` under a bit mask
+    /// (`bits`: the skin kernel's [`crate::skin::SkinMask::mask_bits`], rows of
+    /// `ceil(width / 32)` words), as [`BackProjector::encode`] under the
+    /// same mask as bytes gives; `out` is cleared first and only the 32-pixel
+    /// segments with skin are converted. The frame width must be a multiple
+    /// of 4 (use `encode` otherwise).
+    pub fn encode_bits(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &GpuFrame,
+        bits: &wgpu::Buffer,
+        out: &BackProjection,
+    ) -> Result<(), GpuError> {
+        let (w, h) = (frame.width(), frame.height());
+        let fail = |reason: String| Err(GpuError::Input { kernel: "backproject", reason });
+        if self.model.is_none() {
+            return fail("no model set (call learn or set_model)".into());
+        }
+        if (out.width, out.height) != (w, h) {
+            return fail(format!("output {}x{} for a {w}x{h} frame", out.width, out.height));
+        }
+        if !w.is_multiple_of(4) {
+            return fail(format!("a bit mask needs a width that is a multiple of 4, not {w}"));
+        }
+        let words = w.div_ceil(32) * h;
+        if bits.size() < u64::from(words) * 4 {
+            return fail(format!("bit mask of {} bytes for a {w}x{h} frame (want {})", bits.size(), words * 4));
+        }
+        let (gx, gy) = dispatch_2d(words);
+        let p = Params {
+            pixels: w * h,
+            width: w,
+            smin: u32::from(self.params.smin),
+            vmin: u32::from(self.params.vmin),
+            vmax: u32::from(self.params.vmax),
+            use_mask: 1,
+            groups_x: gx,
+            ..Params::default()
+        };
+        gpu.queue().write_buffer(&self.bits_params, 0, bytemuck::bytes_of(&p));
+        let bind = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("backproject bits"),
+            layout: &self.project_bits.get_bind_group_layout(0),
+            entries: &[
+                entry(0, &self.bits_params),
+                entry(1, frame.buffer()),
+                entry(3, &self.tables),
+                entry(4, out.buffer()),
+                entry(6, bits),
+            ],
+        });
+        encoder.clear_buffer(out.buffer(), 0, None);
+        let mut pass =
+            encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("backproject bits"), timestamp_writes: None });
+        pass.set_pipeline(&self.project_bits);
         pass.set_bind_group(0, &bind, &[]);
         pass.dispatch_workgroups(gx, gy, 1);
         Ok(())

@@ -380,6 +380,12 @@ impl SkinMask {
         &self.final_bits
     }
 
+    /// The bits the byte mask was made of: [`SkinMask::bits`] with
+    /// morphology on, else [`SkinMask::raw_bits`].
+    pub fn mask_bits(&self) -> &wgpu::Buffer {
+        if self.params.morphology { &self.final_bits } else { &self.raw_bits }
+    }
+
     /// The box mask before morphology, in the layout of [`SkinMask::bits`].
     pub fn raw_bits(&self) -> &wgpu::Buffer {
         &self.raw_bits

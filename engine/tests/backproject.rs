@@ -293,3 +293,59 @@ fn both_table_spaces_validate() {
             .unwrap_or_else(|e| panic!("{space:?}: {}", e.emit_to_string(&src)));
     }
 }
+
+#[test]
+fn the_bit_mask_path_is_the_byte_mask_path() {
+    let Some(gpu) = test_gpu() else { return };
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    for &(w, h) in &[(68u32, 45u32), (64, 48), (100, 7), (4, 3)] {
+        let rgb = random_rgb(&mut rng, (w * h) as usize);
+        // Bits in the skin kernel's layout (rows of ceil(w / 32) words,
+        // padding bits 0), mostly empty words as in a real frame.
+        let wpr = w.div_ceil(32);
+        let mut bits = vec![0u32; (wpr * h) as usize];
+        for (i, b) in bits.iter_mut().enumerate() {
+            if rng.random_bool(if w * h < 256 { 1.0 } else { 0.3 }) {
+                let valid = (w - 32 * (i as u32 % wpr)).min(32);
+                *b = rng.random::<u32>() & if valid == 32 { u32::MAX } else { (1 << valid) - 1 };
+            }
+        }
+        let mask: Vec<u8> =
+            (0..w * h).map(|p| if bits[((p / w) * wpr + (p % w) / 32) as usize] >> (p % w % 32) & 1 != 0 { 255 } else { 0 }).collect();
+        let params = HistParams::default();
+        let frame = GpuFrame::new(gpu, w, h).unwrap();
+        frame.upload(gpu, &rgb).unwrap();
+        let mut proj = BackProjector::new(gpu, params).unwrap();
+        let counts = bp::histogram(&rgb, w, h, Window::new(0, 0, w as i32, h as i32), None, &params).unwrap();
+        let model = HsModel::from_counts(params, counts).unwrap();
+        proj.set_model(gpu, model.clone()).unwrap();
+        let bits_buf = gpu.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some("test bits"),
+            size: (bits.len() * 4) as u64,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        gpu.queue().write_buffer(&bits_buf, 0, bytemuck::cast_slice(&bits));
+        let out = BackProjection::new(gpu, w, h).unwrap();
+        // Stale values in `out` must not survive: fill it through the byte path first.
+        proj.run(gpu, &frame, None, &out).unwrap();
+        let mut enc = gpu.device().create_command_encoder(&Default::default());
+        proj.encode_bits(gpu, &mut enc, &frame, &bits_buf, &out).unwrap();
+        gpu.queue().submit(Some(enc.finish()));
+        let got = out.read(gpu).unwrap();
+        let want = bp::back_project(&rgb, w, h, &model, Some(&mask)).unwrap();
+        assert_eq!(got, want, "{w}x{h}");
+        assert!(want.iter().any(|&p| p > 0), "{w}x{h}: something is back-projected");
+    }
+    // Widths that are not a multiple of 4 are refused with a reason.
+    let frame = GpuFrame::new(gpu, 6, 2).unwrap();
+    let mut proj = BackProjector::new(gpu, HistParams::default()).unwrap();
+    let rgb = random_rgb(&mut rng, 12);
+    proj.set_model(gpu, HsModel::from_counts(HistParams::default(), bp::histogram(&rgb, 6, 2, Window::new(0, 0, 6, 2), None, &HistParams::default()).unwrap()).unwrap()).unwrap();
+    frame.upload(gpu, &rgb).unwrap();
+    let out = BackProjection::new(gpu, 6, 2).unwrap();
+    let buf = gpu.device().create_buffer(&wgpu::BufferDescriptor { label: None, size: 16, usage: wgpu::BufferUsages::STORAGE, mapped_at_creation: false });
+    let mut enc = gpu.device().create_command_encoder(&Default::default());
+    let err = proj.encode_bits(gpu, &mut enc, &frame, &buf, &out).unwrap_err();
+    assert!(err.to_string().contains("multiple of 4"), "{err}");
+}

@@ -281,7 +281,13 @@ impl Perception for GpuPerception {
         gpu.scoped(|| -> Result<(), HostError> {
             let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some("track measure") });
             let slot = &self.slots[self.current];
-            self.projector.encode(gpu, &mut enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
+            // Under the skin bits where the width allows (most of a frame has
+            // no skin and costs one read a 32-pixel segment), else the bytes.
+            if self.width.is_multiple_of(4) {
+                self.projector.encode_bits(gpu, &mut enc, &slot.frame_gpu, slot.skin_mask.mask_bits(), &self.prob)?;
+            } else {
+                self.projector.encode(gpu, &mut enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
+            }
             self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
             self.cells.encode(gpu, &mut enc, self.masked.buffer())?;
             if !head_jobs.is_empty() {
