@@ -83,7 +83,9 @@ struct MaskParams {
 
 @group(0) @binding(4) var<uniform> mask_params: MaskParams;
 @group(0) @binding(6) var<storage, read_write> dst: array<u32>;
-@group(0) @binding(7) var<storage, read> rects: array<vec4<i32>>;
+// A uniform buffer (cells.rs MAX_RECTS): every invocation reads every rect,
+// and on llvmpipe a uniform read is far cheaper than a storage one.
+@group(0) @binding(7) var<uniform> rects: array<vec4<i32>, 8>;
 
 @compute @workgroup_size(256, 1, 1)
 fn clear_rects(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -98,6 +100,10 @@ fn clear_rects(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workg
     var y = i32(i0 / mask_params.width);
     var x = i32(i0 - u32(y) * mask_params.width);
     var v = dst[word];
+    // Nothing to clear in an empty word (most of them: the copy is masked by skin).
+    if v == 0u {
+        return;
+    }
     for (var b = 0u; b < 4u; b++) {
         if i0 + b >= total {
             break;

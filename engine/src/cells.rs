@@ -55,7 +55,7 @@ pub fn clip_rect(rect: &Rect, width: i64, height: i64) -> Option<(i64, i64, i64,
 }
 
 /// The most rectangles one [`RectMask`] dispatch clears.
-pub const MAX_RECTS: usize = 8;
+pub const MAX_RECTS: usize = 8; // cells.wgsl: `rects: array<vec4<i32>, 8>`
 
 /// The CPU twin: the same counts from an unpacked byte image.
 pub mod cpu {
@@ -155,7 +155,7 @@ impl RectMask {
         let rects = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("clear_rects rects"),
             size: (MAX_RECTS * 16) as u64,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         Ok(Self { pipeline, params, rects, width, height })
