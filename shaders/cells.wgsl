@@ -31,13 +31,8 @@ fn count_word(v: u32, t: u32) -> u32 {
         + select(0u, 1u, ((v >> 16u) & 0xffu) >= t) + select(0u, 1u, (v >> 24u) >= t);
 }
 
-@compute @workgroup_size(8, 8, 1)
-fn count_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let cx = gid.x;
-    let cy = gid.y;
-    if cx >= params.cols || cy >= params.rows {
-        return;
-    }
+// Pixels of cell (cx, cy) at or above the threshold.
+fn count_cell(cx: u32, cy: u32) -> u32 {
     let x0 = cx * params.cell;
     let y0 = cy * params.cell;
     let x1 = min(x0 + params.cell, params.width);
@@ -61,15 +56,54 @@ fn count_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
             }
         }
     }
-    cells[cy * params.cols + cx] = n;
+    return n;
 }
 
-// Zeroes every byte inside any of the rectangles (x, y, w, h), e.g. the face
-// box, in a byte image the host has already copied (copy_buffer_to_buffer),
-// so that the hands' CAMshift windows are not drawn into the head (the
-// paper's failure: a hand at the ear melts into it). Only the words from
-// `first_word` on, `words` of them, are visited: the span of the rectangles'
-// rows.
+@compute @workgroup_size(8, 8, 1)
+fn count_cells(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let cx = gid.x;
+    let cy = gid.y;
+    if cx >= params.cols || cy >= params.rows {
+        return;
+    }
+    cells[cy * params.cols + cx] = count_cell(cx, cy);
+}
+
+// The same counts for an image that is zero wherever a bit mask is (the
+// skin kernel's bits: rows of ceil(width / 32) words, bit i of word w =
+// pixel 32 w + i), e.g. a back-projection under that mask. One invocation
+// per grid row and mask word column (32 / cell cells, cell = 4, 8 or 16):
+// it ORs the band's mask words and counts only the cells with a bit set;
+// the host clears `cells` first. Most bands have no skin: `cell` reads.
+@group(0) @binding(3) var<storage, read> mask_bits: array<u32>;
+
+@compute @workgroup_size(8, 8, 1)
+fn count_cells_bits(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let w = gid.x;
+    let cy = gid.y;
+    let wpr = (params.width + 31u) / 32u;
+    if w >= wpr || cy >= params.rows {
+        return;
+    }
+    let y0 = cy * params.cell;
+    let y1 = min(y0 + params.cell, params.height);
+    var any = 0u;
+    for (var y = y0; y < y1; y++) {
+        any |= mask_bits[y * wpr + w];
+    }
+    if any == 0u {
+        return;
+    }
+    let per = 32u / params.cell;
+    let cell_bits = (1u << params.cell) - 1u;
+    for (var j = 0u; j < per; j++) {
+        let cx = w * per + j;
+        if cx < params.cols && ((any >> (j * params.cell)) & cell_bits) != 0u {
+            cells[cy * params.cols + cx] = count_cell(cx, cy);
+        }
+    }
+}
+
 struct MaskParams {
     width: u32,
     height: u32,

@@ -229,6 +229,7 @@ impl RectMask {
 #[derive(Debug)]
 pub struct Cells {
     pipeline: wgpu::ComputePipeline,
+    pipeline_bits: wgpu::ComputePipeline,
     params: wgpu::Buffer,
     out: wgpu::Buffer,
     staging: wgpu::Buffer,
@@ -239,6 +240,7 @@ impl Cells {
     pub fn new(gpu: &Gpu, shape: GridShape, threshold: u8) -> Result<Self, GpuError> {
         let module = gpu.shader("cells.wgsl", SHADER)?;
         let pipeline = gpu.compute_pipeline("cells", &module, "count_cells")?;
+        let pipeline_bits = gpu.compute_pipeline("cells bits", &module, "count_cells_bits")?;
         let p = Params {
             width: shape.width,
             height: shape.height,
@@ -258,7 +260,7 @@ impl Cells {
         let out = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("cells"),
             size: bytes,
-            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         let staging = dev.create_buffer(&wgpu::BufferDescriptor {
@@ -267,7 +269,7 @@ impl Cells {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        Ok(Self { pipeline, params, out, staging, shape })
+        Ok(Self { pipeline, pipeline_bits, params, out, staging, shape })
     }
 
     pub fn shape(&self) -> GridShape {
@@ -301,6 +303,56 @@ impl Cells {
             pass.dispatch_workgroups(self.shape.cols.div_ceil(WORKGROUP), self.shape.rows.div_ceil(WORKGROUP), 1);
         }
         encoder.copy_buffer_to_buffer(&self.out, 0, &self.staging, 0, (self.shape.len() * 4) as u64);
+        Ok(())
+    }
+
+    /// [`Cells::encode`] for an image that is zero wherever `bits` is 0
+    /// (the skin kernel's bit mask, [`crate::skin::SkinMask::mask_bits`]; e.g.
+    /// a back-projection under it): the same counts, but cells without a
+    /// mask bit are not read. Needs a cell of 4, 8 or 16 and a width that is
+    /// a multiple of 4.
+    pub fn encode_bits(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        image: &wgpu::Buffer,
+        bits: &wgpu::Buffer,
+    ) -> Result<(), GpuError> {
+        let s = self.shape;
+        let wpr = s.width.div_ceil(32);
+        let need = (u64::from(s.width) * u64::from(s.height)).div_ceil(4) * 4;
+        if ![4, 8, 16].contains(&s.cell) || !s.width.is_multiple_of(4) || image.size() < need || bits.size() < u64::from(wpr * s.height) * 4 {
+            return Err(GpuError::Input {
+                kernel: "cells",
+                reason: format!(
+                    "bit-mask counting needs a cell of 4, 8 or 16 ({}), a width that is a multiple of 4 ({}), an image of {need} bytes ({}) and a mask of {} ({})",
+                    s.cell,
+                    s.width,
+                    image.size(),
+                    wpr * s.height * 4,
+                    bits.size()
+                ),
+            });
+        }
+        let bind = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("cells bits"),
+            layout: &self.pipeline_bits.get_bind_group_layout(0),
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: self.params.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: image.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: self.out.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: bits.as_entire_binding() },
+            ],
+        });
+        encoder.clear_buffer(&self.out, 0, None);
+        {
+            let mut pass =
+                encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cells bits"), timestamp_writes: None });
+            pass.set_pipeline(&self.pipeline_bits);
+            pass.set_bind_group(0, &bind, &[]);
+            pass.dispatch_workgroups(wpr.div_ceil(WORKGROUP), s.rows.div_ceil(WORKGROUP), 1);
+        }
+        encoder.copy_buffer_to_buffer(&self.out, 0, &self.staging, 0, (s.len() * 4) as u64);
         Ok(())
     }
 

@@ -86,3 +86,50 @@ fn clear_rects_gpu_matches_cpu() {
         assert_eq!(cleared > 0, rects == odd || rects == face, "{w}x{h} {rects:?}: {cleared} cleared");
     }
 }
+
+/// The bit-mask count equals the CPU twin on images that are zero wherever
+/// the mask is, as a back-projection under the skin bits is.
+#[test]
+fn bit_mask_counts_match_the_cpu_twin() {
+    let Some(gpu) = test_gpu() else { return };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    for &(w, h, cell, thr) in &[(640u32, 480u32, 4u32, 32u8), (68, 45, 4, 1), (100, 37, 8, 128), (96, 20, 16, 7), (4, 3, 4, 1)] {
+        let wpr = w.div_ceil(32);
+        let mut bits = vec![0u32; (wpr * h) as usize];
+        for (i, b) in bits.iter_mut().enumerate() {
+            if rng.random_bool(0.2) || w * h < 64 {
+                let valid = (w - 32 * (i as u32 % wpr)).min(32);
+                *b = rng.random::<u32>() & if valid == 32 { u32::MAX } else { (1 << valid) - 1 };
+            }
+        }
+        let img: Vec<u8> = (0..w * h)
+            .map(|p| {
+                let on = bits[((p / w) * wpr + (p % w) / 32) as usize] >> (p % w % 32) & 1 != 0;
+                if on { rng.random() } else { 0 }
+            })
+            .collect();
+        let shape = GridShape::new(w, h, cell).unwrap();
+        let mut want = vec![0; shape.len()];
+        cpu::count_cells(&img, shape, thr, &mut want).unwrap();
+        let cells = Cells::new(gpu, shape, thr).unwrap();
+        let image = upload(gpu, &img);
+        let bits_buf = gpu.device().create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("test bits"),
+            contents: bytemuck::cast_slice(&bits),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        // Run the byte path first so a stale grid would show.
+        assert_eq!(cells.run(gpu, &image).unwrap(), want);
+        let mut enc = gpu.device().create_command_encoder(&Default::default());
+        cells.encode_bits(gpu, &mut enc, &image, &bits_buf).unwrap();
+        gpu.queue().submit(Some(enc.finish()));
+        assert_eq!(cells.read(gpu).unwrap(), want, "{w}x{h} cell {cell}");
+        assert!(want.iter().any(|&c| c > 0), "{w}x{h}");
+    }
+    // A cell the bit test cannot split is refused.
+    let shape = GridShape::new(64, 8, 5).unwrap();
+    let cells = Cells::new(gpu, shape, 1).unwrap();
+    let image = upload(gpu, &[0u8; 512]);
+    let mut enc = gpu.device().create_command_encoder(&Default::default());
+    assert!(cells.encode_bits(gpu, &mut enc, &image, &image).unwrap_err().to_string().contains("cell of 4, 8 or 16"));
+}

@@ -282,14 +282,18 @@ impl Perception for GpuPerception {
             let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some("track measure") });
             let slot = &self.slots[self.current];
             // Under the skin bits where the width allows (most of a frame has
-            // no skin and costs one read a 32-pixel segment), else the bytes.
+            // no skin and costs one read a 32-pixel segment), else the bytes;
+            // the grid then counts only where a skin bit is set.
+            let bits = slot.skin_mask.mask_bits();
             if self.width.is_multiple_of(4) {
-                self.projector.encode_bits(gpu, &mut enc, &slot.frame_gpu, slot.skin_mask.mask_bits(), &self.prob)?;
+                self.projector.encode_bits(gpu, &mut enc, &slot.frame_gpu, bits, &self.prob)?;
+                self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
+                self.cells.encode_bits(gpu, &mut enc, self.masked.buffer(), bits)?;
             } else {
                 self.projector.encode(gpu, &mut enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
+                self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
+                self.cells.encode(gpu, &mut enc, self.masked.buffer())?;
             }
-            self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
-            self.cells.encode(gpu, &mut enc, self.masked.buffer())?;
             if !head_jobs.is_empty() {
                 self.head_shift.encode(gpu, &mut enc, &self.prob, &head_jobs)?;
             }
