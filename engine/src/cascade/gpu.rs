@@ -68,12 +68,6 @@ pub fn pyramid_level(l: &ScaleLevel) -> crate::pyramid::cpu::Level {
 /// `array<vec4<u32>, 4096>` (64 KiB, the uniform binding limit).
 pub const UNIFORM_WORDS: usize = 16384;
 
-/// The cascade as the shader reads it (see the header constants in
-/// `cascade.wgsl`).
-pub fn cascade_words(c: &Cascade) -> Vec<u32> {
-    stage_words(c, 0, c.stages.len())
-}
-
 /// Stages `from..to` of the cascade as the shader reads them (the header
 /// constants in `cascade.wgsl`): the header (kind, variance limit, norm
 /// rect, section offsets, `from`), then those stages' records, and only the
