@@ -182,7 +182,7 @@ fn skin_gate_on_the_gpu_equals_its_cpu_twin() {
         let (x, y, w, h) = crop_rect;
         let img = image::imageops::crop_imm(&img, x, y, w.min(img.width() - x), h.min(img.height() - y)).to_image();
         let (w, h) = img.dimensions();
-        for f in [FAST_MIN_SKIN, 0.6] {
+        for f in [0.0, FAST_MIN_SKIN, 0.6] {
             let gate = SkinGate::new(f).unwrap();
             gc.set_skin_gate(gpu, Some(gate)).unwrap();
             let mut a = gc.detect_raw_rgb(gpu, img.as_raw(), w, h, &p).unwrap();
@@ -192,7 +192,9 @@ fn skin_gate_on_the_gpu_equals_its_cpu_twin() {
             assert!(!b.is_empty(), "{name} at {f}");
             assert_eq!(a, b, "{name} at {f}");
         }
-        // Off again: the plain candidates.
+        // Off again: the plain candidates, which a gate at 0 gave too.
+        gc.set_skin_gate(gpu, Some(SkinGate::new(0.0).unwrap())).unwrap();
+        let mut zero = gc.detect_raw_rgb(gpu, img.as_raw(), w, h, &p).unwrap();
         gc.set_skin_gate(gpu, None).unwrap();
         let mut g = vec![0u8; (w * h) as usize];
         marionette_engine::pyramid::cpu::rgb_to_gray(img.as_raw(), w, h, &mut g).unwrap();
@@ -200,7 +202,9 @@ fn skin_gate_on_the_gpu_equals_its_cpu_twin() {
         let mut b = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
         a.sort_unstable();
         b.sort_unstable();
+        zero.sort_unstable();
         assert_eq!(a, b, "{name} ungated");
+        assert_eq!(zero, b, "{name} gated at 0");
     }
 }
 
