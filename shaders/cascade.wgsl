@@ -352,24 +352,16 @@ fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 
     return to;
 }
 
-// The last layer whose first window is <= i (binary search; layers are in
-// order and first_window grows).
-fn find_layer_by_window(i: u32) -> u32 {
+// The last layer whose first window (by_row: first grid row) is <= i
+// (binary search; layers are in order and both grow). `by_row` is a literal
+// at each call.
+fn find_layer(i: u32, by_row: bool) -> u32 {
     var lo = 0u;
     var hi = layers.n_layers;
     while hi - lo > 1u {
         let mid = (lo + hi) / 2u;
-        if layers.layer[mid].first_window <= i { lo = mid; } else { hi = mid; }
-    }
-    return lo;
-}
-
-fn find_layer_by_row(r: u32) -> u32 {
-    var lo = 0u;
-    var hi = layers.n_layers;
-    while hi - lo > 1u {
-        let mid = (lo + hi) / 2u;
-        if layers.layer[mid].first_row <= r { lo = mid; } else { hi = mid; }
+        let first = select(layers.layer[mid].first_window, layers.layer[mid].first_row, by_row);
+        if first <= i { lo = mid; } else { hi = mid; }
     }
     return lo;
 }
@@ -406,7 +398,7 @@ struct Window {
 }
 
 fn window_of(i: u32) -> Window {
-    let k = find_layer_by_window(i);
+    let k = find_layer(i, false);
     let l = layers.layer[k];
     let local = i - l.first_window;
     return Window(l, (local % l.cols) * l.ystep, (local / l.cols) * l.ystep);
@@ -475,7 +467,7 @@ fn append(k: u32, x: u32, y: u32, vnf_bits: u32) {
 fn scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let r = gid.y * nwg.x * WG + gid.x;
     if r >= layers.total_rows { return; }
-    let k = find_layer_by_row(r);
+    let k = find_layer(r, true);
     let l = layers.layer[k];
     let row = r - l.first_row;
     let y = row * l.ystep;

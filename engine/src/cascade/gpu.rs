@@ -397,6 +397,14 @@ struct Gate {
     mask: Option<SkinMask>,
 }
 
+/// The first pass (`first` or `first_skin`) over every grid window.
+fn record_first(pass: &mut wgpu::ComputePass<'_>, pipeline: &wgpu::ComputePipeline, bind: &wgpu::BindGroup, plan: &Plan) {
+    let (x, y) = dims(plan.total_windows);
+    pass.set_pipeline(pipeline);
+    pass.set_bind_group(0, bind, &[]);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
 fn dims(n: u32) -> (u32, u32) {
     let groups = n.div_ceil(WG).max(1);
     let x = groups.min(65535);
@@ -747,44 +755,40 @@ impl GpuCascade {
         let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
         enc.clear_buffer(&plan.counts, 0, None);
         gpu.queue().submit(Some(enc.finish()));
-        let (x, y) = dims(plan.total_windows);
+        // The plain first pass: a skin gate's integral would be stale here.
         run(
             format!("cascade first: variance + stage 0 on {} windows", plan.total_windows),
-            &|pass| {
-                pass.set_pipeline(&self.first);
-                pass.set_bind_group(0, &plan.first_bg, &[]);
-                pass.dispatch_workgroups(x, y, 1);
-            },
+            &|pass| record_first(pass, &self.first, &plan.first_bg, plan),
             &mut out,
         )?;
-        let (x, y) = dims(plan.total_rows);
-        run(
-            format!("cascade scan: {} rows", plan.total_rows),
-            &|pass| {
-                pass.set_pipeline(&self.scan);
-                pass.set_bind_group(0, &plan.scan_bg, &[]);
-                pass.dispatch_workgroups(x, y, 1);
-            },
-            &mut out,
-        )?;
-        for (g, ((prep_bg, stage_bg), &(from, to))) in plan.group_bgs.iter().zip(&self.groups).enumerate() {
-            run(
-                format!("cascade stages {from}..{to}"),
-                &|pass| {
-                    pass.set_pipeline(&self.prepare);
-                    pass.set_bind_group(0, prep_bg, &[]);
-                    pass.dispatch_workgroups(1, 1, 1);
-                    pass.set_pipeline(&self.stages);
-                    pass.set_bind_group(0, stage_bg, &[]);
-                    pass.dispatch_workgroups_indirect(&plan.args, 12 * g as u64);
-                },
-                &mut out,
-            )?;
+        run(format!("cascade scan: {} rows", plan.total_rows), &|pass| self.record_scan(pass, plan), &mut out)?;
+        for (g, &(from, to)) in self.groups.iter().enumerate() {
+            run(format!("cascade stages {from}..{to}"), &|pass| self.record_group(pass, plan, g), &mut out)?;
         }
         let counts_bytes = gpu.read_buffer(&plan.counts, 0, 64)?;
         let counts: &[u32] = bytemuck::cast_slice(&counts_bytes);
         out.survivors = counts.iter().take(self.groups.len() + 1).copied().collect();
         Ok(out)
+    }
+
+    /// The scan pass: OpenCV's scan order over the first pass's flags.
+    fn record_scan(&self, pass: &mut wgpu::ComputePass<'_>, plan: &Plan) {
+        let (x, y) = dims(plan.total_rows);
+        pass.set_pipeline(&self.scan);
+        pass.set_bind_group(0, &plan.scan_bg, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Stage group `g`: its indirect arguments from the survivor count, then
+    /// its stages on the survivors.
+    fn record_group(&self, pass: &mut wgpu::ComputePass<'_>, plan: &Plan, g: usize) {
+        let Some((prep_bg, stage_bg)) = plan.group_bgs.get(g) else { return };
+        pass.set_pipeline(&self.prepare);
+        pass.set_bind_group(0, prep_bg, &[]);
+        pass.dispatch_workgroups(1, 1, 1);
+        pass.set_pipeline(&self.stages);
+        pass.set_bind_group(0, stage_bg, &[]);
+        pass.dispatch_workgroups_indirect(&plan.args, 12 * g as u64);
     }
 
     /// The GPU pyramid of the last [`GpuCascade::detect_raw_frame`] (tests).
@@ -814,29 +818,13 @@ impl GpuCascade {
         enc.clear_buffer(&plan.counts, 0, None);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade"), timestamp_writes: None });
-            let (x, y) = dims(plan.total_windows);
             match (self.gate.as_ref(), plan.first_skin_bg.as_ref()) {
-                (Some(g), Some(bg)) => {
-                    pass.set_pipeline(&g.first_skin);
-                    pass.set_bind_group(0, bg, &[]);
-                }
-                _ => {
-                    pass.set_pipeline(&self.first);
-                    pass.set_bind_group(0, &plan.first_bg, &[]);
-                }
+                (Some(g), Some(bg)) => record_first(&mut pass, &g.first_skin, bg, plan),
+                _ => record_first(&mut pass, &self.first, &plan.first_bg, plan),
             }
-            pass.dispatch_workgroups(x, y, 1);
-            let (x, y) = dims(plan.total_rows);
-            pass.set_pipeline(&self.scan);
-            pass.set_bind_group(0, &plan.scan_bg, &[]);
-            pass.dispatch_workgroups(x, y, 1);
-            for (g, (prep_bg, stage_bg)) in plan.group_bgs.iter().enumerate() {
-                pass.set_pipeline(&self.prepare);
-                pass.set_bind_group(0, prep_bg, &[]);
-                pass.dispatch_workgroups(1, 1, 1);
-                pass.set_pipeline(&self.stages);
-                pass.set_bind_group(0, stage_bg, &[]);
-                pass.dispatch_workgroups_indirect(&plan.args, 12 * g as u64);
+            self.record_scan(&mut pass, plan);
+            for g in 0..plan.group_bgs.len() {
+                self.record_group(&mut pass, plan, g);
             }
         }
         gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
