@@ -492,6 +492,18 @@ impl BackProjector {
         self.model.as_ref()
     }
 
+    /// A model is set and `out` has the frame's size.
+    fn check_projection(&self, frame: &GpuFrame, out: &BackProjection) -> Result<(), GpuError> {
+        let fail = |reason: String| Err(GpuError::Input { kernel: "backproject", reason });
+        if self.model.is_none() {
+            return fail("no model set (call learn or set_model)".into());
+        }
+        if (out.width, out.height) != (frame.width(), frame.height()) {
+            return fail(format!("output {}x{} for a {}x{} frame", out.width, out.height, frame.width(), frame.height()));
+        }
+        Ok(())
+    }
+
     fn check_mask(&self, frame: &GpuFrame, mask: Option<&wgpu::Buffer>) -> Result<(), GpuError> {
         if let Some(m) = mask {
             let need = (u64::from(frame.width()) * u64::from(frame.height())).div_ceil(4) * 4;
@@ -610,21 +622,7 @@ impl BackProjector {
         mask: Option<&wgpu::Buffer>,
         out: &BackProjection,
     ) -> Result<(), GpuError> {
-        if self.model.is_none() {
-            return Err(GpuError::Input { kernel: "backproject", reason: "no model set (call learn or set_model)".into() });
-        }
-        if (out.width, out.height) != (frame.width(), frame.height()) {
-            return Err(GpuError::Input {
-                kernel: "backproject",
-                reason: format!(
-                    "output {}x{} for a {}x{} frame",
-                    out.width,
-                    out.height,
-                    frame.width(),
-                    frame.height()
-                ),
-            });
-        }
+        self.check_projection(frame, out)?;
         self.check_mask(frame, mask)?;
         let pixels = frame.width() * frame.height();
         let (gx, gy) = dispatch_2d(pixels.div_ceil(4).div_ceil(WORDS_PER_INVOCATION));
@@ -674,12 +672,7 @@ impl BackProjector {
     ) -> Result<(), GpuError> {
         let (w, h) = (frame.width(), frame.height());
         let fail = |reason: String| Err(GpuError::Input { kernel: "backproject", reason });
-        if self.model.is_none() {
-            return fail("no model set (call learn or set_model)".into());
-        }
-        if (out.width, out.height) != (w, h) {
-            return fail(format!("output {}x{} for a {w}x{h} frame", out.width, out.height));
-        }
+        self.check_projection(frame, out)?;
         if !w.is_multiple_of(4) {
             return fail(format!("a bit mask needs a width that is a multiple of 4, not {w}"));
         }
