@@ -299,16 +299,6 @@ fn variance_norm(l: Layer, base: i32) -> f32 {
     return rsqrt_rn(n);
 }
 
-// BAKED STAGES BEGIN
-// The first stages of a stump-based Haar cascade as straight-line code with
-// the cascade's numbers as constants: `GpuCascade::new` replaces this block
-// (engine/src/cascade/gpu.rs `baked_stages`). Returns 1 if the window passes
-// stage `si`, 0 if it fails, 2 if the stage is not baked (read it from
-// `cascade`). This default bakes nothing.
-fn baked_stage(l: Layer, base: i32, vnf: f32, si: u32) -> u32 {
-    return 2u;
-}
-// BAKED STAGES END
 
 // The first failed stage in [from, to), or `to` if all pass.
 fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 {
@@ -317,9 +307,6 @@ fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 
     let nd0 = cw(H_NODES);
     let lv0 = cw(H_LEAVES);
     for (var si = first_stage; si < to; si++) {
-        let baked = baked_stage(l, base, vnf, si);
-        if baked == 0u { return si; }
-        if baked == 1u { continue; }
         let st = st0 + (si - cw(H_STAGE_BASE)) * 4u;
         let first = cw(st);
         let ntrees = cw(st + 1u);

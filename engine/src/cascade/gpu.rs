@@ -6,8 +6,7 @@
 //! indirect` sized by the previous group's atomic count. All passes of a
 //! frame go in one submission; only the final candidate list is read back.
 //!
-//! The shader is specialised per cascade (its kind as constants, its first
-//! stump stages baked in), and each pass reads its stages from a uniform
+//! The shader is specialised per cascade (its kind as constants), and each pass reads its stages from a uniform
 //! buffer of its own ([`stage_words`], [`uniform_stage_groups`]): every
 //! invocation of a pass is at the same stage and tree (only the nodes of
 //! multi-node trees and the leaf differ), which GPUs' constant caches
@@ -18,7 +17,7 @@
 use wgpu::util::DeviceExt;
 
 use super::cpu::LayerImages;
-use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, Tree, scale_levels, to_fixed};
+use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
 use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
@@ -158,101 +157,15 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
     w
 }
 
-/// Stumps baked into the shader at most (`baked_stages`): enough for the
-/// stages most windows see, small enough to compile quickly.
-pub const BAKED_STUMPS: usize = 80;
-
-/// The WGSL of `baked_stage` (see `shaders/cascade.wgsl`) for cascade `c`:
-/// the leading stages whose trees are all single-node Haar stumps, while
-/// their stumps total at most `max_stumps`, each as straight-line code with
-/// the cascade's numbers as exact constants (bit patterns), the same
-/// arithmetic in the same order as the generic path. Where llvmpipe turns
-/// every storage read inside a loop into per-invocation loads, this leaves
-/// only the window's integral reads. `None` when nothing can be baked.
-pub fn baked_stages(c: &Cascade, max_stumps: usize) -> Option<String> {
-    use std::fmt::Write as _;
-    if c.kind != FeatureKind::Haar {
-        return None;
-    }
-    let mut out = String::new();
-    let mut stumps = 0usize;
-    let mut baked = 0usize;
-    let f32c = |v: f32| format!("bitcast<f32>({:#010x}u)", v.to_bits());
-    let fixed = |v: i64| format!("vec2<u32>({:#010x}u, {:#010x}u)", v as u32, (v >> 32) as u32);
-    for (si, st) in c.stages.iter().enumerate() {
-        let trees = c.trees.get(st.first_tree as usize..(st.first_tree + st.ntrees) as usize)?;
-        let stump = |t: &Tree| {
-            t.node_count == 1 && c.nodes.get(t.first_node as usize).is_some_and(|n| n.left <= 0 && n.right <= 0)
-        };
-        if !trees.iter().all(stump) || stumps + trees.len() > max_stumps {
-            break;
-        }
-        stumps += trees.len();
-        baked += 1;
-        let _ = writeln!(out, "        case {si}u: {{\n            var sum = vec2<u32>(0u, 0u);");
-        for t in trees {
-            let n = c.nodes.get(t.first_node as usize)?;
-            let f = c.haar.get(n.feature as usize)?;
-            let leaf = |idx: i32| c.leaf_fixed((t.first_leaf as i32 - idx) as usize);
-            let _ = writeln!(out, "            {{\n                var v = 0.0;");
-            for (r, w) in f.rects.iter().zip(f.weights) {
-                if w == 0.0 && std::ptr::eq(r, &f.rects[2]) {
-                    break;
-                }
-                let func = if f.tilted { "tilted_sum(l.tilt_ofs" } else { "rect_sum(l.sum_ofs" };
-                let _ = writeln!(
-                    out,
-                    "                v = v + {} * f32(bitcast<i32>({func}, base, stride, {}, {}, {}, {})));",
-                    f32c(w),
-                    r[0],
-                    r[1],
-                    r[2],
-                    r[3]
-                );
-            }
-            let _ = writeln!(
-                out,
-                "                sum = add64(sum, select({}, {}, v * vnf < {}));\n            }}",
-                fixed(leaf(n.right)),
-                fixed(leaf(n.left)),
-                f32c(n.threshold)
-            );
-        }
-        let _ = writeln!(
-            out,
-            "            return select(0u, 1u, ge64s(sum, {}));\n        }}",
-            fixed(c.stage_threshold_fixed(si))
-        );
-    }
-    if baked == 0 {
-        return None;
-    }
-    Some(format!(
-        "// {baked} stages, {stumps} stumps of {} baked by engine/src/cascade/gpu.rs.\n\
-         fn baked_stage(l: Layer, base: i32, vnf: f32, si: u32) -> u32 {{\n    let stride = i32(l.stride);\n    switch si {{\n{out}        default: {{\n            return 2u;\n        }}\n    }}\n}}\n",
-        c.source
-    ))
-}
-
-/// `cascade.wgsl` with its `baked_stage` replaced by `baked` (the text between
-/// the BAKED STAGES markers).
-pub fn specialise(src: &str, baked: &str) -> Result<String, GpuError> {
-    replace_block(src, "BAKED STAGES", baked)
-}
-
 /// `cascade.wgsl` specialised for `cascade`: its shape constants
-/// ([`shape_consts`]) and its first stages baked ([`baked_stages`]).
+/// ([`shape_consts`]).
 pub fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
     let src = crate::shaders::ALL
         .iter()
         .find(|(n, _)| *n == "cascade.wgsl")
         .map(|(_, s)| *s)
         .ok_or_else(|| GpuError::Shader { label: "cascade".into(), message: "cascade.wgsl not registered".into() })?;
-    let src = replace_block(src, "CASCADE SHAPE", &shape_consts(cascade))?;
-    match baked_stages(cascade, BAKED_STUMPS) {
-        Some(b) => specialise(&src, &b),
-        None => Ok(src),
-    }
+    replace_block(src, "CASCADE SHAPE", &shape_consts(cascade))
 }
 
 /// The `CASCADE SHAPE` constants of `cascade.wgsl` for `cascade`.

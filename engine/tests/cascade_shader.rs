@@ -1,12 +1,9 @@
-//! The cascade shader specialised for each opencv-data cascade (its first
-//! stump stages baked in as constants) parses and validates with naga, and
-//! bakes what it should: stump stages only, within the budget. So does the
-//! whole specialisation (shape constants too) of every cascade.
+//! The cascade shader specialised for each opencv-data cascade (its shape
+//! constants) parses and validates with naga, and its stage groups cover
+//! every stage, each group's data within one uniform buffer.
 
 use marionette_engine::cascade::Cascade;
-use marionette_engine::cascade::gpu::{
-    BAKED_STUMPS, UNIFORM_WORDS, baked_stages, shader_source, specialise, stage_words, uniform_stage_groups,
-};
+use marionette_engine::cascade::gpu::{UNIFORM_WORDS, shader_source, stage_words, uniform_stage_groups};
 
 #[test]
 fn every_specialised_cascade_shader_validates() {
@@ -22,7 +19,6 @@ fn every_specialised_cascade_shader_validates() {
         return;
     }
     files.sort();
-    let src = marionette_engine::shaders::source("cascade.wgsl").unwrap();
     let validate = |path: &std::path::Path, full: &str| {
         let module =
             naga::front::wgsl::parse_str(full).unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
@@ -30,7 +26,6 @@ fn every_specialised_cascade_shader_validates() {
             .validate(&module)
             .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
     };
-    let mut baked_any = 0;
     for path in &files {
         let c = Cascade::from_file(path).unwrap();
         validate(path, &shader_source(&c).unwrap());
@@ -45,20 +40,6 @@ fn every_specialised_cascade_shader_validates() {
         for &(a, b) in &groups {
             assert!(a < b && stage_words(&c, a as usize, b as usize).len() <= UNIFORM_WORDS, "{}: {a}..{b}", path.display());
         }
-        let Some(baked) = baked_stages(&c, BAKED_STUMPS) else {
-            eprintln!("{}: nothing baked", path.display());
-            continue;
-        };
-        baked_any += 1;
-        // Only stump stages, within the budget.
-        let stages = baked.matches("        case ").count();
-        let stumps: u32 = c.stages[..stages].iter().map(|s| s.ntrees).sum();
-        assert!(stages >= 1 && stumps as usize <= BAKED_STUMPS, "{}: {stages} stages, {stumps} stumps", path.display());
-        assert!(c.trees[..c.stages[stages - 1].first_tree as usize + c.stages[stages - 1].ntrees as usize]
-            .iter()
-            .all(|t| t.node_count == 1));
-        validate(path, &specialise(src, &baked).unwrap());
-        eprintln!("{}: {stages} stages, {stumps} stumps baked", path.display());
     }
-    assert!(baked_any >= 5, "the stump cascades get baked stages ({baked_any})");
+    assert!(files.len() >= 5, "opencv-data's cascades ({})", files.len());
 }
