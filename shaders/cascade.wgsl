@@ -34,7 +34,29 @@ struct Params {
     args_slot: u32,
     // first_skin: a window passes the skin gate when 256 * skin >= skin_min * area.
     skin_min: u32,
+    // tile_phase_*: append to the final list (else to the tile's list).
+    out_global: u32,
+    // The tiled passes (tile_*): this dispatch's tile of layer `layer`: the
+    // integral origin (tx0, ty0) of its uniform tiles, its grid windows
+    // (c0, r0) .. (c0 + gc, r0 + gr), its list region and capacity.
+    tile: u32,
+    layer: u32,
+    tx0: u32,
+    ty0: u32,
+    c0: u32,
+    r0: u32,
+    gc: u32,
+    gr: u32,
+    list_base: u32,
+    tile_cap: u32,
+    // tile_pack / tile_prepare: tiles in all, the first tile of this
+    // dispatch, integral tables a tile holds (sum[, sqsum][, tilted]).
+    n_tiles: u32,
+    tile_base: u32,
+    n_tables: u32,
+    _pad0: u32,
     _pad1: u32,
+    _pad2: u32,
 }
 
 struct Layer {
@@ -53,6 +75,12 @@ struct Layer {
     scale_bits: u32,
     win_wh: u32,
     image_wh: u32,
+    // The tiled passes: this layer's first tile, tiles per tile row, the
+    // grid windows a full tile holds (cols | rows << 16), integral rows.
+    tile_first: u32,
+    tiles_x: u32,
+    tile_g: u32,
+    ii_rows: u32,
 }
 
 struct Counts {
@@ -93,7 +121,41 @@ const WG: u32 = 64u;
 // mask, even a uniform one; with constants the untaken side is gone.
 const LBP: bool = false;     // an LBP cascade (else Haar)
 const TILTED: bool = true;   // a Haar cascade with tilted features
+const STUMPS: bool = false;  // every tree a single node
 // CASCADE SHAPE END
+
+// INTEGRAL SPACE BEGIN
+// Where the cascade reads the integral images (engine/src/cascade/gpu.rs
+// `IntegralSpace`): this default reads `ii`, a storage buffer (passes
+// first, scan, stages). GpuCascade replaces this block with readers of
+// uniform tiles of TILE x TILE words that `tile_pack` copies out of `ii`
+// (passes tile_*): llvmpipe reads a uniform word at a per-invocation
+// address with a plain gather, ~10x cheaper than a storage word.
+
+// Word p of the sum and of the squared sum: p is the layer's index
+// (y * stride + x).
+fn ii_sum(l: Layer, p: u32) -> u32 {
+    return ii[l.sum_ofs + p];
+}
+
+fn ii_sq(l: Layer, p: u32) -> u32 {
+    return ii[l.sq_ofs + p];
+}
+
+// The sum or the tilted table's word p.
+fn ii_sum_or_tilt(l: Layer, tilted: bool, p: u32) -> u32 {
+    return ii[select(l.sum_ofs, l.tilt_ofs, tilted) + p];
+}
+// INTEGRAL SPACE END
+
+// Side of a uniform tile in words: 128 x 128 words = 64 KiB.
+const TILE: u32 = 128u;
+const TILE_WORDS: u32 = 16384u;
+
+// Integral tables.
+const T_SUM: u32 = 0u;
+const T_SQ: u32 = 1u;
+const T_TILT: u32 = 2u;
 
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> ii: array<u32>;
@@ -208,100 +270,98 @@ fn rsqrt_rn(n: vec2<u32>) -> f32 {
 
 // ---------------------------------------------------------------- features
 
-fn rect_sum(ofs: u32, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) -> u32 {
-    let p0 = u32(base + y * stride + x) + ofs;
-    let p1 = p0 + u32(w);
+fn rect_sum(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) -> u32 {
+    let p0 = u32(base + y * stride + x);
     let p2 = p0 + u32(h * stride);
-    let p3 = p2 + u32(w);
-    return ii[p0] - ii[p1] - ii[p2] + ii[p3];
+    return ii_sum(l, p0) - ii_sum(l, p0 + u32(w)) - ii_sum(l, p2) + ii_sum(l, p2 + u32(w));
 }
 
-fn tilted_sum(ofs: u32, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) -> u32 {
-    let p0 = u32(base + y * stride + x) + ofs;
-    let p1 = u32(base + (y + h) * stride + (x - h)) + ofs;
-    let p2 = u32(base + (y + w) * stride + (x + w)) + ofs;
-    let p3 = u32(base + (y + w + h) * stride + (x + w - h)) + ofs;
-    return ii[p0] - ii[p1] - ii[p2] + ii[p3];
+// rect_sum of the squared sum.
+fn rect_sq(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) -> u32 {
+    let p0 = u32(base + y * stride + x);
+    let p2 = p0 + u32(h * stride);
+    return ii_sq(l, p0) - ii_sq(l, p0 + u32(w)) - ii_sq(l, p2) + ii_sq(l, p2 + u32(w));
 }
 
 // Either kind of rect sum with one set of reads: the corners are selected.
 fn any_sum(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32, tilted: bool) -> u32 {
-    let ofs = select(l.sum_ofs, l.tilt_ofs, tilted);
-    let p0 = u32(base + y * stride + x) + ofs;
-    let p1 = select(p0 + u32(w), u32(base + (y + h) * stride + (x - h)) + ofs, tilted);
-    let p2 = select(p0 + u32(h * stride), u32(base + (y + w) * stride + (x + w)) + ofs, tilted);
-    let p3 = select(p0 + u32(h * stride + w), u32(base + (y + w + h) * stride + (x + w - h)) + ofs, tilted);
-    return ii[p0] - ii[p1] - ii[p2] + ii[p3];
+    let p0 = u32(base + y * stride + x);
+    let p1 = select(p0 + u32(w), u32(base + (y + h) * stride + (x - h)), tilted);
+    let p2 = select(p0 + u32(h * stride), u32(base + (y + w) * stride + (x + w)), tilted);
+    let p3 = select(p0 + u32(h * stride + w), u32(base + (y + w + h) * stride + (x + w - h)), tilted);
+    return ii_sum_or_tilt(l, tilted, p0) - ii_sum_or_tilt(l, tilted, p1) - ii_sum_or_tilt(l, tilted, p2)
+        + ii_sum_or_tilt(l, tilted, p3);
 }
 
-fn haar_value(l: Layer, base: i32, fi: u32) -> f32 {
-    let f = cw(H_FEATS) + fi * 16u;
-    let stride = i32(l.stride);
-    var v = 0.0;
-    for (var r = 0u; r < 3u; r++) {
-        let wt = bitcast<f32>(cw(f + 12u + r));
-        if r == 2u && wt == 0.0 { break; }
-        let q = f + 4u * r;
-        let x = bitcast<i32>(cw(q));
-        let y = bitcast<i32>(cw(q + 1u));
-        let w = bitcast<i32>(cw(q + 2u));
-        let h = bitcast<i32>(cw(q + 3u));
-        var s: u32;
-        if TILTED {
-            s = any_sum(l, base, stride, x, y, w, h, cw(f + 15u) != 0u);
-        } else {
-            s = rect_sum(l.sum_ofs, base, stride, x, y, w, h);
-        }
-        v = v + wt * f32(bitcast<i32>(s));
+fn lbp_cell(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) -> i32 {
+    return bitcast<i32>(rect_sum(l, base, stride, x, y, w, h));
+}
+
+// STAGE EVAL BEGIN
+// Feature values and stage evaluation, reading the cascade's words with
+// cw(). engine/src/cascade/gpu.rs copies this block once for each of a
+// tiled phase's uniform buffers (cw -> cw_J, each function name -> name_J).
+// Rect r of Haar feature record f: its weight times its sum.
+fn haar_rect(l: Layer, base: i32, stride: i32, f: u32, r: u32) -> f32 {
+    let wt = bitcast<f32>(cw(f + 12u + r));
+    let q = f + 4u * r;
+    let x = bitcast<i32>(cw(q));
+    let y = bitcast<i32>(cw(q + 1u));
+    let w = bitcast<i32>(cw(q + 2u));
+    let h = bitcast<i32>(cw(q + 3u));
+    var s: u32;
+    if TILTED {
+        s = any_sum(l, base, stride, x, y, w, h, cw(f + 15u) != 0u);
+    } else {
+        s = rect_sum(l, base, stride, x, y, w, h);
     }
-    return v;
+    return wt * f32(bitcast<i32>(s));
 }
 
-fn lbp_cell(l: Layer, base: i32, x: i32, y: i32, w: i32, h: i32) -> i32 {
-    return bitcast<i32>(rect_sum(l.sum_ofs, base, i32(l.stride), x, y, w, h));
+// The three rects in order, straight-line: a third rect of weight 0 adds
+// +0.0, which leaves the sum as the CPU twin's (it skips that rect).
+fn haar_value(l: Layer, base: i32, stride: i32, fi: u32) -> f32 {
+    let f = cw(H_FEATS) + fi * 16u;
+    var v = 0.0 + haar_rect(l, base, stride, f, 0u);
+    v = v + haar_rect(l, base, stride, f, 1u);
+    return v + haar_rect(l, base, stride, f, 2u);
 }
 
-fn lbp_code(l: Layer, base: i32, fi: u32) -> u32 {
+fn lbp_code(l: Layer, base: i32, stride: i32, fi: u32) -> u32 {
     let f = cw(H_FEATS) + fi * 4u;
     let x = bitcast<i32>(cw(f));
     let y = bitcast<i32>(cw(f + 1u));
     let w = bitcast<i32>(cw(f + 2u));
     let h = bitcast<i32>(cw(f + 3u));
-    let c = lbp_cell(l, base, x + w, y + h, w, h);
+    let c = lbp_cell(l, base, stride, x + w, y + h, w, h);
     var code = 0u;
-    code |= select(0u, 128u, lbp_cell(l, base, x, y, w, h) >= c);
-    code |= select(0u, 64u, lbp_cell(l, base, x + w, y, w, h) >= c);
-    code |= select(0u, 32u, lbp_cell(l, base, x + 2 * w, y, w, h) >= c);
-    code |= select(0u, 16u, lbp_cell(l, base, x + 2 * w, y + h, w, h) >= c);
-    code |= select(0u, 8u, lbp_cell(l, base, x + 2 * w, y + 2 * h, w, h) >= c);
-    code |= select(0u, 4u, lbp_cell(l, base, x + w, y + 2 * h, w, h) >= c);
-    code |= select(0u, 2u, lbp_cell(l, base, x, y + 2 * h, w, h) >= c);
-    code |= select(0u, 1u, lbp_cell(l, base, x, y + h, w, h) >= c);
+    code |= select(0u, 128u, lbp_cell(l, base, stride, x, y, w, h) >= c);
+    code |= select(0u, 64u, lbp_cell(l, base, stride, x + w, y, w, h) >= c);
+    code |= select(0u, 32u, lbp_cell(l, base, stride, x + 2 * w, y, w, h) >= c);
+    code |= select(0u, 16u, lbp_cell(l, base, stride, x + 2 * w, y + h, w, h) >= c);
+    code |= select(0u, 8u, lbp_cell(l, base, stride, x + 2 * w, y + 2 * h, w, h) >= c);
+    code |= select(0u, 4u, lbp_cell(l, base, stride, x + w, y + 2 * h, w, h) >= c);
+    code |= select(0u, 2u, lbp_cell(l, base, stride, x, y + 2 * h, w, h) >= c);
+    code |= select(0u, 1u, lbp_cell(l, base, stride, x, y + h, w, h) >= c);
     return code;
 }
 
-// 0 = flat (rejected), else the normalisation factor (1.0 for LBP).
-fn variance_norm(l: Layer, base: i32) -> f32 {
-    if LBP { return 1.0; }
-    let nx = bitcast<i32>(cw(H_NORM_X));
-    let ny = bitcast<i32>(cw(H_NORM_X + 1u));
-    let nw = bitcast<i32>(cw(H_NORM_X + 2u));
-    let nh = bitcast<i32>(cw(H_NORM_X + 3u));
-    let stride = i32(l.stride);
-    let s = bitcast<i32>(rect_sum(l.sum_ofs, base, stride, nx, ny, nw, nh));
-    let sq = rect_sum(l.sq_ofs, base, stride, nx, ny, nw, nh);
-    let a = mul_wide(u32(nw * nh), sq);
-    let sa = u32(abs(s));
-    let b = mul_wide(sa, sa);
-    if le64u(a, b) { return 0.0; }
-    let n = sub64(a, b);
-    if le64u(n, vec2<u32>(cw(H_FLAT_LO), cw(H_FLAT_HI))) { return 0.0; }
-    return rsqrt_rn(n);
+// The node record at word nd: the next node (> 0) or minus the leaf (<= 0).
+fn node_step(l: Layer, base: i32, stride: i32, vnf: f32, nd: u32) -> i32 {
+    let fi = cw(nd);
+    var go_left: bool;
+    if LBP {
+        let code = lbp_code(l, base, stride, fi);
+        let word = cw(cw(H_SUBSETS) + cw(nd + 1u) * 8u + (code >> 5u));
+        go_left = (word & (1u << (code & 31u))) != 0u;
+    } else {
+        go_left = haar_value(l, base, stride, fi) * vnf < bitcast<f32>(cw(nd + 1u));
+    }
+    return select(bitcast<i32>(cw(nd + 3u)), bitcast<i32>(cw(nd + 2u)), go_left);
 }
 
-
 // The first failed stage in [from, to), or `to` if all pass.
-fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 {
+fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to: u32) -> u32 {
     let st0 = cw(H_STAGES);
     let tr0 = cw(H_TREES);
     let nd0 = cw(H_NODES);
@@ -314,20 +374,12 @@ fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 
         for (var t = first; t < first + ntrees; t++) {
             let first_node = cw(tr0 + t * 2u);
             let first_leaf = cw(tr0 + t * 2u + 1u);
-            var idx = 0i;
-            loop {
-                let nd = nd0 + (first_node + u32(idx)) * 4u;
-                let fi = cw(nd);
-                var go_left: bool;
-                if LBP {
-                    let code = lbp_code(l, base, fi);
-                    let word = cw(cw(H_SUBSETS) + cw(nd + 1u) * 8u + (code >> 5u));
-                    go_left = (word & (1u << (code & 31u))) != 0u;
-                } else {
-                    go_left = haar_value(l, base, fi) * vnf < bitcast<f32>(cw(nd + 1u));
+            var idx = node_step(l, base, stride, vnf, nd0 + first_node * 4u);
+            if !STUMPS {
+                loop {
+                    if idx <= 0 { break; }
+                    idx = node_step(l, base, stride, vnf, nd0 + (first_node + u32(idx)) * 4u);
                 }
-                idx = select(bitcast<i32>(cw(nd + 3u)), bitcast<i32>(cw(nd + 2u)), go_left);
-                if idx <= 0 { break; }
             }
             let lf = lv0 + (first_leaf + u32(-idx)) * 2u;
             sum = add64(sum, vec2<u32>(cw(lf), cw(lf + 1u)));
@@ -338,6 +390,27 @@ fn eval_stages(l: Layer, base: i32, vnf: f32, first_stage: u32, to: u32) -> u32 
     }
     return to;
 }
+
+// STAGE EVAL END
+
+// 0 = flat (rejected), else the normalisation factor (1.0 for LBP).
+fn variance_norm(l: Layer, base: i32, stride: i32) -> f32 {
+    if LBP { return 1.0; }
+    let nx = bitcast<i32>(cw(H_NORM_X));
+    let ny = bitcast<i32>(cw(H_NORM_X + 1u));
+    let nw = bitcast<i32>(cw(H_NORM_X + 2u));
+    let nh = bitcast<i32>(cw(H_NORM_X + 3u));
+    let s = bitcast<i32>(rect_sum(l, base, stride, nx, ny, nw, nh));
+    let sq = rect_sq(l, base, stride, nx, ny, nw, nh);
+    let a = mul_wide(u32(nw * nh), sq);
+    let sa = u32(abs(s));
+    let b = mul_wide(sa, sa);
+    if le64u(a, b) { return 0.0; }
+    let n = sub64(a, b);
+    if le64u(n, vec2<u32>(cw(H_FLAT_LO), cw(H_FLAT_HI))) { return 0.0; }
+    return rsqrt_rn(n);
+}
+
 
 // The last layer whose first window (by_row: first grid row) is <= i
 // (binary search; layers are in order and both grow). `by_row` is a literal
@@ -399,7 +472,8 @@ fn window_of(i: u32) -> Window {
 fn first(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = gid.y * nwg.x * WG + gid.x;
     if i >= layers.total_windows { return; }
-    first_window(i, window_of(i));
+    let w = window_of(i);
+    judge_first(i, w.l, i32(w.y * w.l.stride + w.x), i32(w.l.stride));
 }
 
 @compute @workgroup_size(64)
@@ -411,20 +485,17 @@ fn first_skin(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
         flags[i] = 0u;
         return;
     }
-    first_window(i, w);
+    judge_first(i, w.l, i32(w.y * w.l.stride + w.x), i32(w.l.stride));
 }
 
-fn first_window(i: u32, w: Window) {
-    let l = w.l;
-    let x = w.x;
-    let y = w.y;
-    let base = i32(y * l.stride + x);
-    let vnf = variance_norm(l, base);
+// Grid window i (at `base` in its integral tables): its flag.
+fn judge_first(i: u32, l: Layer, base: i32, stride: i32) {
+    let vnf = variance_norm(l, base, stride);
     if vnf == 0.0 {
         flags[i] = 0u;
         return;
     }
-    if eval_stages(l, base, vnf, 0u, 1u) == 0u {
+    if eval_stages(l, base, stride, vnf, 0u, 1u) == 0u {
         flags[i] = 1u;
     } else {
         flags[i] = bitcast<u32>(vnf);
@@ -481,7 +552,7 @@ fn stages(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     let y = e.x >> 20u;
     let l = layers.layer[k];
     let base = i32(y * l.stride + x);
-    if eval_stages(l, base, bitcast<f32>(e.y), params.stage_from, params.stage_to) == params.stage_to {
+    if eval_stages(l, base, i32(l.stride), bitcast<f32>(e.y), params.stage_from, params.stage_to) == params.stage_to {
         append(k, x, y, e.y);
     }
 }
@@ -498,3 +569,163 @@ fn prepare() {
     args[a + 1u] = y;
     args[a + 2u] = 1u;
 }
+
+// ---------------------------------------------------------------- tiled passes
+//
+// IntegralSpace::Tiles: the same evaluation, with the integral images read
+// from uniform tiles. A tile holds TILE x TILE words of a layer's tables from integral
+// origin (tx0, ty0): enough for the grid windows whose origins lie in its
+// (gc x gr) block (engine/src/cascade/gpu.rs `tile_layout`). One dispatch
+// per tile for each pass (a bind group binds the tile's ranges); survivors
+// go to the tile's own region of the lists, so the next pass of a tile
+// reads only its own survivors.
+
+// A tile: its layer, integral origin, list region and capacity.
+struct TileInfo {
+    layer: u32,
+    tx0: u32,
+    ty0: u32,
+    list_base: u32,
+    cap: u32,
+    _p0: u32,
+    _p1: u32,
+    _p2: u32,
+}
+
+struct TileCounts {
+    n: array<atomic<u32>>,
+}
+
+@group(0) @binding(14) var<storage, read_write> tile_counts: TileCounts;
+@group(0) @binding(15) var<storage, read> tile_table: array<TileInfo>;
+@group(0) @binding(16) var<storage, read_write> tiles_out: array<vec4<u32>>;
+
+// Copies every tile's tables out of `ii`, four words an invocation:
+// workgroup (x, y, z) = (quads, tile - params.tile_base, table). Words
+// outside the layer are 0 (no window reads them).
+@compute @workgroup_size(64)
+fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    let info = tile_table[params.tile_base + wid.y];
+    let l = layers.layer[info.layer];
+    let q = wid.x * 64u + li;
+    let gx = info.tx0 + (q % (TILE / 4u)) * 4u;
+    let gy = info.ty0 + q / (TILE / 4u);
+    let ofs = select(select(l.sum_ofs, l.sq_ofs, wid.z == T_SQ), l.tilt_ofs, wid.z == T_TILT);
+    let row = ofs + min(gy, l.ii_rows - 1u) * l.stride;
+    var v = vec4<u32>(0u);
+    for (var k = 0u; k < 4u; k++) {
+        let x = gx + k;
+        v[k] = select(0u, ii[row + min(x, l.stride - 1u)], x < l.stride && gy < l.ii_rows);
+    }
+    tiles_out[(wid.y * params.n_tables + wid.z) * (TILE_WORDS / 4u) + q] = v;
+}
+
+// Window li of this dispatch's tile: its grid index, layer and tile base.
+struct TileWindow {
+    i: u32,
+    l: Layer,
+    x: u32,
+    y: u32,
+    base: i32,
+}
+
+fn tile_window(li: u32) -> TileWindow {
+    let l = layers.layer[params.layer];
+    let lc = li % params.gc;
+    let lr = li / params.gc;
+    let col = params.c0 + lc;
+    let row = params.r0 + lr;
+    return TileWindow(l.first_window + row * l.cols + col, l, col * l.ystep, row * l.ystep, i32((lr * TILE + lc) * l.ystep));
+}
+
+// The first pass of one tile (first's flags), and the skin-gated one.
+@compute @workgroup_size(64)
+fn tile_first(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= params.gc * params.gr { return; }
+    let w = tile_window(gid.x);
+    judge_first(w.i, w.l, w.base, i32(TILE));
+}
+
+@compute @workgroup_size(64)
+fn tile_first_skin(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= params.gc * params.gr { return; }
+    let w = tile_window(gid.x);
+    if !skin_ok(w.l, w.x, w.y) {
+        flags[w.i] = 0u;
+        return;
+    }
+    judge_first(w.i, w.l, w.base, i32(TILE));
+}
+
+// scan, appending each survivor to its tile's list (counter t).
+@compute @workgroup_size(64)
+fn tile_scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let r = gid.y * nwg.x * WG + gid.x;
+    if r >= layers.total_rows { return; }
+    let k = find_layer(r, true);
+    let l = layers.layer[k];
+    let row = r - l.first_row;
+    let y = row * l.ystep;
+    let start = l.first_window + row * l.cols;
+    let gc = l.tile_g & 0xffffu;
+    let trow = l.tile_first + (row / (l.tile_g >> 16u)) * l.tiles_x;
+    var visited = true;
+    for (var c = 0u; c < l.cols; c++) {
+        let f = flags[start + c];
+        if visited && f >= 2u {
+            let t = trow + c / gc;
+            let at = atomicAdd(&tile_counts.n[t], 1u);
+            let info = tile_table[t];
+            if at < info.cap {
+                list_out.item[info.list_base + at] = vec2<u32>(k | ((c * l.ystep) << 8u) | (y << 20u), f);
+            }
+        }
+        visited = !(visited && f == 1u);
+    }
+}
+
+// Indirect arguments of every tile for the next phase: slot args_slot + t
+// from counter count_in + t.
+@compute @workgroup_size(64)
+fn tile_prepare(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let t = gid.x;
+    if t >= params.n_tiles { return; }
+    let n = min(atomicLoad(&tile_counts.n[params.count_in + t]), tile_table[t].cap);
+    let a = (params.args_slot + t) * 3u;
+    args[a] = (n + WG - 1u) / WG;
+    args[a + 1u] = 1u;
+    args[a + 2u] = 1u;
+}
+
+// Survivor li of this tile's list, and whether there is one.
+struct TileItem {
+    ok: bool,
+    l: Layer,
+    base: i32,
+    item: vec2<u32>,
+}
+
+fn tile_item(li: u32) -> TileItem {
+    let n = min(atomicLoad(&tile_counts.n[params.count_in]), params.tile_cap);
+    let e = list_in.item[params.list_base + min(li, max(n, 1u) - 1u)];
+    let x = (e.x >> 8u) & 0xfffu;
+    let y = e.x >> 20u;
+    let base = i32((y - params.ty0) * TILE + (x - params.tx0));
+    return TileItem(li < n, layers.layer[params.layer], base, e);
+}
+
+// A survivor of a tiled phase: to the tile's list, or to the final one.
+fn tile_append(e: vec2<u32>) {
+    if params.out_global != 0u {
+        let at = atomicAdd(&counts.n[0], 1u);
+        if at < params.capacity { list_out.item[at] = e; }
+    } else {
+        let at = atomicAdd(&tile_counts.n[params.count_out], 1u);
+        if at < params.tile_cap { list_out.item[params.list_base + at] = e; }
+    }
+}
+
+// TILE PHASES BEGIN
+// The phases of the tiled passes, each through its own uniform buffers:
+// engine/src/cascade/gpu.rs `tile_phases_wgsl` writes them here.
+// TILE PHASES END

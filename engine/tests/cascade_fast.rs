@@ -10,6 +10,7 @@ use marionette_engine::cascade::{
     Cascade, DetectParams, FAST_MIN_SKIN, FAST_MIN_STDDEV, Rect, SkinGate, cpu, crop, gpu::GpuCascade, iou, offset_rects,
     search_region,
 };
+use marionette_engine::cascade::tiles::IntegralSpace;
 use marionette_engine::testing::{shared_dir, test_gpu};
 
 fn cascade() -> Option<Cascade> {
@@ -176,9 +177,17 @@ fn skin_gate_on_the_gpu_equals_its_cpu_twin() {
     let Some(gpu) = test_gpu() else { return };
     let Some(c) = cascade() else { return };
     let p = DetectParams { min_neighbors: 0, ..params() };
-    let mut gc = GpuCascade::new(gpu, &c).unwrap();
-    for (name, crop_rect) in [("grace_hopper.png", (60, 20, 320, 300)), ("feat_multi_face.png", (0, 0, 400, 260))] {
-        let img = image::open(dir.join("faces/images").join(name)).unwrap().to_rgb8();
+    // Both places the passes read the integral images from: the storage
+    // path on one photo (lavapipe is slow there), the tiles on both.
+    let cases = [
+        (IntegralSpace::Tiles, "grace_hopper.png", (60, 20, 320, 300)),
+        (IntegralSpace::Tiles, "feat_multi_face.png", (0, 0, 400, 260)),
+        (IntegralSpace::Storage, "grace_hopper.png", (60, 20, 320, 300)),
+    ];
+    for (space, file, crop_rect) in cases {
+        let mut gc = GpuCascade::with_space(gpu, &c, space).unwrap();
+        let name = format!("{file} ({space:?})");
+        let img = image::open(dir.join("faces/images").join(file)).unwrap().to_rgb8();
         let (x, y, w, h) = crop_rect;
         let img = image::imageops::crop_imm(&img, x, y, w.min(img.width() - x), h.min(img.height() - y)).to_image();
         let (w, h) = img.dimensions();

@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use marionette_engine::cascade::tiles::{IntegralSpace, tiles_fit};
 use marionette_engine::cascade::{Cascade, DetectParams, GROUP_EPS, Rect, cpu, gpu::GpuCascade, group_rectangles, iou, scale_levels};
 use marionette_engine::testing::{shared_dir, test_gpu};
 
@@ -144,11 +145,18 @@ fn check_cascade(dir: &Path, name: &str, list: &[&Record]) -> Vec<String> {
 fn gpu_raw_candidates_equal_cpu_twin() {
     let Some(dir) = shared_dir() else { return };
     let Some(gpu) = test_gpu() else { return };
-    // A few photos (lavapipe runs shaders at CPU speed), both cascades.
-    for name in ["haarcascade_frontalface_default.xml", "haarcascade_frontalface_alt2.xml"] {
+    // A few photos (lavapipe runs shaders at CPU speed), both cascades,
+    // both places the passes read the integral images from.
+    let spaces = [IntegralSpace::Storage, IntegralSpace::Tiles];
+    for (name, space) in ["haarcascade_frontalface_default.xml", "haarcascade_frontalface_alt2.xml"]
+        .into_iter()
+        .flat_map(|n| spaces.map(|s| (n, s)))
+    {
         let Some(path) = cascade_path(name) else { return };
         let c = Cascade::from_file(&path).unwrap();
-        let mut gc = GpuCascade::new(gpu, &c).unwrap();
+        let mut gc = GpuCascade::with_space(gpu, &c, space).unwrap();
+        assert_eq!(gc.space(), space);
+        let name = format!("{name} ({space:?})");
         {
             let img = "images/grace_hopper.png";
             let (g, w, h) = gray_of(&dir.join("faces").join(img));
@@ -206,7 +214,8 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         ("/usr/share/opencv4/haarcascades", "haarcascade_eye_tree_eyeglasses.xml", true),
         ("/usr/share/opencv4/lbpcascades", "lbpcascade_frontalface_improved.xml", false),
     ];
-    for (folder, name, tilted) in cascades {
+    let spaces = [IntegralSpace::Storage, IntegralSpace::Tiles];
+    for ((folder, name, tilted), space) in cascades.into_iter().flat_map(|c| spaces.map(|s| (c, s))) {
         let path = Path::new(folder).join(name);
         if !path.is_file() {
             assert!(std::env::var_os("CI").is_none(), "opencv-data must be installed under CI");
@@ -215,7 +224,9 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         }
         let c = Cascade::from_file(&path).unwrap();
         assert_eq!(c.has_tilted, tilted, "{name}: tilted features");
-        let mut gc = GpuCascade::new(gpu, &c).unwrap();
+        assert!(tiles_fit(&c), "{name}: fits a tile");
+        let mut gc = GpuCascade::with_space(gpu, &c, space).unwrap();
+        let name = format!("{name} ({space:?})");
         let p = DetectParams { min_size: (0, 0), ..params() };
         let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &p).unwrap();
         let cpu_raw = cpu::detect_raw(&c, &g, w, h, &p).unwrap();

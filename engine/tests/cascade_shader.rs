@@ -1,9 +1,13 @@
 //! The cascade shader specialised for each opencv-data cascade (its shape
-//! constants) parses and validates with naga, and its stage groups cover
-//! every stage, each group's data within one uniform buffer.
+//! constants, and for the tiled passes its phases) parses and validates
+//! with naga, and its stage groups cover every stage, each group's data
+//! within one uniform buffer. The tile layout covers every grid window once,
+//! with everything the window reads inside its tile.
 
 use marionette_engine::cascade::Cascade;
 use marionette_engine::cascade::gpu::{UNIFORM_WORDS, shader_source, stage_words, uniform_stage_groups};
+use marionette_engine::cascade::tiles::{TILE, tile_layout, tile_phases, tiled_source, tiles_fit};
+use marionette_engine::cascade::{DetectParams, scale_levels};
 
 #[test]
 fn every_specialised_cascade_shader_validates() {
@@ -26,6 +30,7 @@ fn every_specialised_cascade_shader_validates() {
             .validate(&module)
             .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
     };
+    let mut fitting = 0;
     for path in &files {
         let c = Cascade::from_file(path).unwrap();
         validate(path, &shader_source(&c).unwrap());
@@ -40,6 +45,62 @@ fn every_specialised_cascade_shader_validates() {
         for &(a, b) in &groups {
             assert!(a < b && stage_words(&c, a as usize, b as usize).len() <= UNIFORM_WORDS, "{}: {a}..{b}", path.display());
         }
+        // The tiled shader: every group after stage 0 in exactly one phase,
+        // in order, within the budget of uniform buffers.
+        if tiles_fit(&c) {
+            fitting += 1;
+            let after = &groups[1..];
+            for budget in [1, 8] {
+                let phases = tile_phases(after.len(), budget);
+                let flat: Vec<usize> = phases.iter().flatten().copied().collect();
+                assert_eq!(flat, (0..after.len()).collect::<Vec<_>>(), "{}", path.display());
+                assert!(phases.iter().all(|p| !p.is_empty() && p.len() <= budget));
+                validate(path, &tiled_source(&shader_source(&c).unwrap(), after, &phases).unwrap());
+            }
+        }
     }
     assert!(files.len() >= 5, "opencv-data's cascades ({})", files.len());
+    assert!(fitting >= 5, "cascades that fit a tile: {fitting} of {}", files.len());
+}
+
+/// Every grid window of every layer lies in exactly one tile, its lists'
+/// regions are disjoint and in order, and a window's reads (origin to
+/// origin + window, inclusive) stay inside its tile.
+#[test]
+fn tiles_cover_every_window_once() {
+    let path = std::path::Path::new("/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml");
+    if !path.is_file() {
+        assert!(std::env::var_os("CI").is_none(), "opencv-data must be installed under CI");
+        eprintln!("SKIPPED: opencv-data not installed");
+        return;
+    }
+    let c = Cascade::from_file(path).unwrap();
+    for (w, h) in [(640, 480), (1280, 720), (173, 91)] {
+        let levels = scale_levels(&c, w, h, &DetectParams::default()).unwrap();
+        let (tiles, per_layer) = tile_layout(&c, &levels);
+        assert_eq!(per_layer.len(), levels.len());
+        let mut next_base = 0;
+        for (k, l) in levels.iter().enumerate() {
+            let (cols, rows) = (l.scan_width.div_ceil(l.ystep), l.scan_height.div_ceil(l.ystep));
+            let mut seen = vec![0u8; (cols * rows) as usize];
+            let lt = per_layer[k];
+            for (ti, t) in tiles.iter().enumerate().filter(|(_, t)| t.layer == k as u32) {
+                assert_eq!(t.list_base, next_base, "{w}x{h} layer {k}: list regions in order");
+                next_base += t.gc * t.gr;
+                assert_eq!((t.tx0, t.ty0), (t.c0 * l.ystep, t.r0 * l.ystep));
+                for r in t.r0..t.r0 + t.gr {
+                    for col in t.c0..t.c0 + t.gc {
+                        seen[(r * cols + col) as usize] += 1;
+                        // The tile `tile_scan` appends the window to.
+                        let at = lt.first + (r / lt.block.1) * lt.tiles_x + col / lt.block.0;
+                        assert_eq!(at as usize, ti, "{w}x{h} layer {k}: window ({col}, {r})");
+                        let (x, y) = (col * l.ystep - t.tx0, r * l.ystep - t.ty0);
+                        assert!(x + c.window.0 < TILE && y + c.window.1 < TILE, "{w}x{h} layer {k}: window ({col}, {r})");
+                    }
+                }
+            }
+            assert!(seen.iter().all(|&n| n == 1), "{w}x{h} layer {k}: every window in one tile");
+            assert_eq!(lt.first as usize, tiles.iter().position(|t| t.layer == k as u32).unwrap());
+        }
+    }
 }

@@ -19,6 +19,7 @@ use wgpu::util::DeviceExt;
 use super::cpu::LayerImages;
 use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
+use super::tiles::{IntegralSpace, TiledInputs, TiledPipes, TiledPlan, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit};
 use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
 
@@ -171,14 +172,15 @@ pub fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
 /// The `CASCADE SHAPE` constants of `cascade.wgsl` for `cascade`.
 pub fn shape_consts(c: &Cascade) -> String {
     format!(
-        "const LBP: bool = {};\nconst TILTED: bool = {};\n",
+        "const LBP: bool = {};\nconst TILTED: bool = {};\nconst STUMPS: bool = {};\n",
         c.kind == FeatureKind::Lbp,
-        c.kind == FeatureKind::Haar && c.has_tilted
+        c.kind == FeatureKind::Haar && c.has_tilted,
+        c.is_stump_based()
     )
 }
 
 /// `src` with the text between `// {name} BEGIN` and `// {name} END` replaced.
-fn replace_block(src: &str, name: &str, with: &str) -> Result<String, GpuError> {
+pub(super) fn replace_block(src: &str, name: &str, with: &str) -> Result<String, GpuError> {
     let bad = || GpuError::Shader { label: "cascade".into(), message: format!("{name} markers missing") };
     let (b, e) = (format!("// {name} BEGIN"), format!("// {name} END"));
     let begin = src.find(&b).ok_or_else(bad)? + b.len();
@@ -232,17 +234,32 @@ pub fn stage_groups(nstages: u32) -> Vec<(u32, u32)> {
     out
 }
 
+/// The shader's `Params` (see `cascade.wgsl`).
 #[repr(C)]
-#[derive(Debug, Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    stage_from: u32,
-    stage_to: u32,
-    count_in: u32,
-    count_out: u32,
-    capacity: u32,
-    args_slot: u32,
-    skin_min: u32,
-    _pad: u32,
+#[derive(Debug, Clone, Copy, Default, bytemuck::Pod, bytemuck::Zeroable)]
+pub(super) struct Params {
+    pub stage_from: u32,
+    pub stage_to: u32,
+    pub count_in: u32,
+    pub count_out: u32,
+    pub capacity: u32,
+    pub args_slot: u32,
+    pub skin_min: u32,
+    pub out_global: u32,
+    pub tile: u32,
+    pub layer: u32,
+    pub tx0: u32,
+    pub ty0: u32,
+    pub c0: u32,
+    pub r0: u32,
+    pub gc: u32,
+    pub gr: u32,
+    pub list_base: u32,
+    pub tile_cap: u32,
+    pub n_tiles: u32,
+    pub tile_base: u32,
+    pub n_tables: u32,
+    pub _pad: [u32; 3],
 }
 
 /// Buffers sized for one frame geometry.
@@ -256,13 +273,31 @@ struct Plan {
     lists: [wgpu::Buffer; 2],
     counts: wgpu::Buffer,
     args: wgpu::Buffer,
+    capacity: u32,
+    /// The storage path's bindings ([`IntegralSpace::Storage`]).
+    storage: Option<StoragePlan>,
+    /// The tiled passes' bindings ([`IntegralSpace::Tiles`]).
+    tiled: Option<TiledPlan>,
+}
+
+/// The storage path's pipelines.
+#[derive(Debug)]
+struct StoragePipes {
+    first: wgpu::ComputePipeline,
+    scan: wgpu::ComputePipeline,
+    stages: wgpu::ComputePipeline,
+    prepare: wgpu::ComputePipeline,
+}
+
+/// The storage path's bind groups for one plan.
+#[derive(Debug)]
+struct StoragePlan {
     first_bg: wgpu::BindGroup,
     /// `first_skin`'s bind group (with the gate's skin integral), when gated.
     first_skin_bg: Option<wgpu::BindGroup>,
     scan_bg: wgpu::BindGroup,
     /// (prepare, stages) bind groups of each stage group.
     group_bgs: Vec<(wgpu::BindGroup, wgpu::BindGroup)>,
-    capacity: u32,
 }
 
 /// What [`GpuCascade::profile_rgb`] measured.
@@ -284,10 +319,8 @@ pub struct GpuCascade {
     words: Vec<wgpu::Buffer>,
     /// The specialised shader (kept for the skin gate's pipeline).
     module: wgpu::ShaderModule,
-    first: wgpu::ComputePipeline,
-    scan: wgpu::ComputePipeline,
-    stages: wgpu::ComputePipeline,
-    prepare: wgpu::ComputePipeline,
+    /// The storage path's pipelines ([`IntegralSpace::Storage`]).
+    storage: Option<StoragePipes>,
     groups: Vec<(u32, u32)>,
     /// Milliseconds spent compiling the (specialised) shader and pipelines.
     compile_ms: f64,
@@ -299,6 +332,9 @@ pub struct GpuCascade {
     frame: Option<GpuFrame>,
     /// The fast mode's skin gate, when set ([`GpuCascade::set_skin_gate`]).
     gate: Option<Gate>,
+    space: IntegralSpace,
+    /// The tiled pipelines ([`IntegralSpace::Tiles`]).
+    tiled: Option<TiledPipes>,
 }
 
 /// The skin gate's kernels and its mask (made for the frame size of the plan).
@@ -310,6 +346,26 @@ struct Gate {
     mask: Option<SkinMask>,
 }
 
+/// The scan pass: OpenCV's scan order over the first pass's flags.
+fn record_scan(pass: &mut wgpu::ComputePass<'_>, pipes: &StoragePipes, sp: &StoragePlan, plan: &Plan) {
+    let (x, y) = dims(plan.total_rows);
+    pass.set_pipeline(&pipes.scan);
+    pass.set_bind_group(0, &sp.scan_bg, &[]);
+    pass.dispatch_workgroups(x, y, 1);
+}
+
+/// Stage group `g`: its indirect arguments from the survivor count, then
+/// its stages on the survivors.
+fn record_group(pass: &mut wgpu::ComputePass<'_>, pipes: &StoragePipes, sp: &StoragePlan, plan: &Plan, g: usize) {
+    let Some((prep_bg, stage_bg)) = sp.group_bgs.get(g) else { return };
+    pass.set_pipeline(&pipes.prepare);
+    pass.set_bind_group(0, prep_bg, &[]);
+    pass.dispatch_workgroups(1, 1, 1);
+    pass.set_pipeline(&pipes.stages);
+    pass.set_bind_group(0, stage_bg, &[]);
+    pass.dispatch_workgroups_indirect(&plan.args, 12 * g as u64);
+}
+
 /// The first pass (`first` or `first_skin`) over every grid window.
 fn record_first(pass: &mut wgpu::ComputePass<'_>, pipeline: &wgpu::ComputePipeline, bind: &wgpu::BindGroup, plan: &Plan) {
     let (x, y) = dims(plan.total_windows);
@@ -318,23 +374,55 @@ fn record_first(pass: &mut wgpu::ComputePass<'_>, pipeline: &wgpu::ComputePipeli
     pass.dispatch_workgroups(x, y, 1);
 }
 
-fn dims(n: u32) -> (u32, u32) {
+pub(super) fn dims(n: u32) -> (u32, u32) {
     let groups = n.div_ceil(WG).max(1);
     let x = groups.min(65535);
     (x, groups.div_ceil(x))
 }
 
 impl GpuCascade {
+    /// The cascade on `gpu`, reading the integral images from where the
+    /// adapter reads them fastest ([`IntegralSpace::for_adapter`]).
     pub fn new(gpu: &Gpu, cascade: &Cascade) -> Result<Self, CascadeError> {
-        let src = shader_source(cascade)?;
-        let t = std::time::Instant::now();
-        let module = gpu.shader("cascade", &src)?;
+        Self::with_space(gpu, cascade, IntegralSpace::for_adapter(gpu, cascade))
+    }
+
+    /// The cascade on `gpu` with its integral images read from `space`
+    /// (both give the same candidates). Tiles need a cascade that
+    /// [`tiles_fit`].
+    pub fn with_space(gpu: &Gpu, cascade: &Cascade, space: IntegralSpace) -> Result<Self, CascadeError> {
+        if space == IntegralSpace::Tiles && !tiles_fit(cascade) {
+            return Err(GpuError::Input {
+                kernel: "cascade",
+                reason: format!("{}: its window or features do not fit a uniform tile", cascade.source),
+            }
+            .into());
+        }
         // Stage 0 (for `first`), then the groups of the `stages` passes.
         let mut all_groups = uniform_stage_groups(cascade)?;
         if all_groups.is_empty() {
             return Err(CascadeError::Params(format!("{}: a cascade without stages", cascade.source)));
         }
         let groups = all_groups.split_off(1.min(all_groups.len()));
+        let phases = tile_phases(groups.len(), phase_budget(gpu));
+        let src = match space {
+            IntegralSpace::Storage => shader_source(cascade)?,
+            IntegralSpace::Tiles => tiled_source(&shader_source(cascade)?, &groups, &phases)?,
+        };
+        let t = std::time::Instant::now();
+        let module = gpu.shader("cascade", &src)?;
+        let (storage, tiled) = match space {
+            IntegralSpace::Storage => (
+                Some(StoragePipes {
+                    first: gpu.compute_pipeline("cascade first", &module, "first")?,
+                    scan: gpu.compute_pipeline("cascade scan", &module, "scan")?,
+                    stages: gpu.compute_pipeline("cascade stages", &module, "stages")?,
+                    prepare: gpu.compute_pipeline("cascade prepare", &module, "prepare")?,
+                }),
+                None,
+            ),
+            IntegralSpace::Tiles => (None, Some(TiledPipes::new(gpu, &module, phases)?)),
+        };
         let words = all_groups
             .iter()
             .chain(&groups)
@@ -351,10 +439,7 @@ impl GpuCascade {
         Ok(Self {
             cascade: cascade.clone(),
             words,
-            first: gpu.compute_pipeline("cascade first", &module, "first")?,
-            scan: gpu.compute_pipeline("cascade scan", &module, "scan")?,
-            stages: gpu.compute_pipeline("cascade stages", &module, "stages")?,
-            prepare: gpu.compute_pipeline("cascade prepare", &module, "prepare")?,
+            storage,
             compile_ms: t.elapsed().as_secs_f64() * 1e3,
             module,
             groups,
@@ -362,7 +447,14 @@ impl GpuCascade {
             pyramid: None,
             frame: None,
             gate: None,
+            space,
+            tiled,
         })
+    }
+
+    /// Where the passes read the integral images from.
+    pub fn space(&self) -> IntegralSpace {
+        self.space
     }
 
     /// Turns the fast mode's skin gate on (or off with `None`): windows with
@@ -376,10 +468,11 @@ impl GpuCascade {
             (None, _) => None,
             (Some(params), Some(g)) => Some(Gate { params, mask: None, ..g }),
             (Some(params), None) => {
+                let entry = if self.tiled.is_some() { "tile_first_skin" } else { "first_skin" };
                 Some(Gate {
                     params,
                     skin: Skin::new(gpu)?,
-                    first_skin: gpu.compute_pipeline("cascade first_skin", &self.module, "first_skin")?,
+                    first_skin: gpu.compute_pipeline("cascade first_skin", &self.module, entry)?,
                     mask: None,
                 })
             }
@@ -429,18 +522,20 @@ impl GpuCascade {
         let mut meta: Vec<u32> = vec![levels.len() as u32, 0, 0, 0];
         let (mut windows, mut rows) = (0u32, 0u32);
         let wh = |w: u32, h: u32| (w & 0xffff) | (h << 16);
-        for (l, o) in levels.iter().zip(&offsets) {
+        let (tiles, layer_tiles) = tile_layout(&self.cascade, levels);
+        for ((l, o), lt) in levels.iter().zip(&offsets).zip(&layer_tiles) {
             let cols = l.scan_width.div_ceil(l.ystep);
             let nrows = l.scan_height.div_ceil(l.ystep);
             meta.extend([o.sum, o.sqsum, o.tilted, o.stride, cols, nrows, l.ystep, windows, rows]);
             meta.extend([l.scale.to_bits(), wh(l.win_width, l.win_height), wh(l.image_width, l.image_height)]);
+            meta.extend([lt.first, lt.tiles_x, wh(lt.block.0, lt.block.1), l.height + 1]);
             windows += cols * nrows;
             rows += nrows;
         }
         meta[1] = windows;
         meta[2] = rows;
-        // The shader's uniform `Layers` holds 255 layers of 12 words.
-        meta.resize(4 + 255 * 12, 0);
+        // The shader's uniform `Layers` holds 255 layers of 16 words.
+        meta.resize(4 + 255 * 16, 0);
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
         let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
             dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: size.max(16), usage, mapped_at_creation: false })
@@ -469,7 +564,7 @@ impl GpuCascade {
             dev.create_bind_group(&wgpu::BindGroupDescriptor { label: Some("cascade"), layout: &pipe.get_bind_group_layout(0), entries: &e })
         };
         let skin_min = self.gate.as_ref().map_or(0, |g| g.params.min_256());
-        let p0 = uniform(Params { stage_from: 0, stage_to: 1, count_in: 0, count_out: 0, capacity, args_slot: 0, skin_min, _pad: 0 });
+        let p0 = uniform(Params { stage_from: 0, stage_to: 1, capacity, skin_min, ..Params::default() });
         // The gate's mask, for the frame size of these levels.
         let image = levels.first().map_or((0, 0), |l| (l.image_width, l.image_height));
         if let Some(g) = self.gate.as_mut()
@@ -477,40 +572,70 @@ impl GpuCascade {
         {
             g.mask = Some(SkinMask::new(gpu, image.0, image.1, &g.params.skin)?);
         }
-        let (first_bg, scan_bg) = gpu.scoped(|| {
-            (
-                bg(&self.first, &[(1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags)]),
-                bg(&self.scan, &[(0, &p0), (2, &layers), (4, &flags), (6, &lists[0]), (7, &counts)]),
-            )
-        })?;
-        let first_skin_bg = match self.gate.as_ref() {
-            Some(Gate { first_skin, mask: Some(mask), .. }) => Some(gpu.scoped(|| {
-                bg(first_skin, &[(0, &p0), (1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags), (9, mask.integral())])
-            })?),
-            _ => None,
+        let storage = match self.storage.as_ref() {
+            Some(sp) => {
+                let (first_bg, scan_bg) = gpu.scoped(|| {
+                    (
+                        bg(&sp.first, &[(1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags)]),
+                        bg(&sp.scan, &[(0, &p0), (2, &layers), (4, &flags), (6, &lists[0]), (7, &counts)]),
+                    )
+                })?;
+                let first_skin_bg = match self.gate.as_ref() {
+                    Some(Gate { first_skin, mask: Some(mask), .. }) => Some(gpu.scoped(|| {
+                        bg(first_skin, &[(0, &p0), (1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags), (9, mask.integral())])
+                    })?),
+                    _ => None,
+                };
+                let mut group_bgs = Vec::new();
+                for (g, &(from, to)) in self.groups.iter().enumerate() {
+                    let g32 = g as u32;
+                    let p = uniform(Params {
+                        stage_from: from,
+                        stage_to: to,
+                        count_in: g32,
+                        count_out: g32 + 1,
+                        capacity,
+                        args_slot: g32,
+                        skin_min,
+                        ..Params::default()
+                    });
+                    let (src, dst) = (&lists[g % 2], &lists[(g + 1) % 2]);
+                    let pair = gpu.scoped(|| {
+                        (
+                            bg(&sp.prepare, &[(0, &p), (7, &counts), (8, &args)]),
+                            bg(&sp.stages, &[(0, &p), (1, &ii), (2, &layers), (3, &self.words[g + 1]), (5, src), (6, dst), (7, &counts)]),
+                        )
+                    })?;
+                    group_bgs.push(pair);
+                }
+                Some(StoragePlan { first_bg, first_skin_bg, scan_bg, group_bgs })
+            }
+            None => None,
         };
-        let mut group_bgs = Vec::new();
-        for (g, &(from, to)) in self.groups.iter().enumerate() {
-            let g32 = g as u32;
-            let p = uniform(Params {
-                stage_from: from,
-                stage_to: to,
-                count_in: g32,
-                count_out: g32 + 1,
-                capacity,
-                args_slot: g32,
-                skin_min,
-                _pad: 0,
-            });
-            let (src, dst) = (&lists[g % 2], &lists[(g + 1) % 2]);
-            let pair = gpu.scoped(|| {
-                (
-                    bg(&self.prepare, &[(0, &p), (7, &counts), (8, &args)]),
-                    bg(&self.stages, &[(0, &p), (1, &ii), (2, &layers), (3, &self.words[g + 1]), (5, src), (6, dst), (7, &counts)]),
-                )
-            })?;
-            group_bgs.push(pair);
-        }
+        let tiled = match self.tiled.as_ref() {
+            Some(pipes) => Some(TiledPlan::new(
+                gpu,
+                pipes,
+                &TiledInputs {
+                    cascade: &self.cascade,
+                    tiles: &tiles,
+                    ii: &ii,
+                    layers: &layers,
+                    words: &self.words,
+                    flags: &flags,
+                    lists: &lists,
+                    counts: &counts,
+                    capacity,
+                    total_rows: rows,
+                    skin_min,
+                    gate: match self.gate.as_ref() {
+                        Some(Gate { first_skin, mask: Some(mask), .. }) => Some((first_skin, mask.integral())),
+                        _ => None,
+                    },
+                },
+            )?),
+            None => None,
+        };
         self.plan = Some(Plan {
             key,
             ii,
@@ -520,11 +645,9 @@ impl GpuCascade {
             lists,
             counts,
             args,
-            first_bg,
-            first_skin_bg,
-            scan_bg,
-            group_bgs,
             capacity,
+            storage,
+            tiled,
         });
         Ok(())
     }
@@ -669,39 +792,48 @@ impl GpuCascade {
         enc.clear_buffer(&plan.counts, 0, None);
         gpu.queue().submit(Some(enc.finish()));
         // The plain first pass: a skin gate's integral would be stale here.
-        run(
-            format!("cascade first: variance + stage 0 on {} windows", plan.total_windows),
-            &|pass| record_first(pass, &self.first, &plan.first_bg, plan),
-            &mut out,
-        )?;
-        run(format!("cascade scan: {} rows", plan.total_rows), &|pass| self.record_scan(pass, plan), &mut out)?;
-        for (g, &(from, to)) in self.groups.iter().enumerate() {
-            run(format!("cascade stages {from}..{to}"), &|pass| self.record_group(pass, plan, g), &mut out)?;
+        match (plan.storage.as_ref(), self.storage.as_ref(), plan.tiled.as_ref(), self.tiled.as_ref()) {
+            (Some(sp), Some(pipes), _, _) => {
+                run(
+                    format!("cascade first: variance + stage 0 on {} windows", plan.total_windows),
+                    &|pass| record_first(pass, &pipes.first, &sp.first_bg, plan),
+                    &mut out,
+                )?;
+                run(format!("cascade scan: {} rows", plan.total_rows), &|pass| record_scan(pass, pipes, sp, plan), &mut out)?;
+                for (g, &(from, to)) in self.groups.iter().enumerate() {
+                    run(format!("cascade stages {from}..{to}"), &|pass| record_group(pass, pipes, sp, plan, g), &mut out)?;
+                }
+            }
+            (_, _, Some(tp), Some(pipes)) => {
+                let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+                enc.clear_buffer(&tp.tile_counts, 0, None);
+                gpu.queue().submit(Some(enc.finish()));
+                run(format!("tile pack: {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
+                run(
+                    format!("tile first: variance + stage 0 on {} windows", plan.total_windows),
+                    &|pass| tp.record_first(pass, pipes, None),
+                    &mut out,
+                )?;
+                run(format!("tile scan: {} rows", plan.total_rows), &|pass| tp.record_scan(pass, pipes), &mut out)?;
+                for (p, (_, groups)) in pipes.phases.iter().enumerate() {
+                    let from = groups.first().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.0);
+                    let to = groups.last().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.1);
+                    run(format!("tile phase {p}: stages {from}..{to}"), &|pass| tp.record_phase(pass, pipes, p), &mut out)?;
+                }
+                let bytes = gpu.read_buffer(&tp.tile_counts, 0, u64::from(tp.n_tiles) * 4 * (pipes.phases.len() as u64 + 1))?;
+                let per: &[u32] = bytemuck::cast_slice(&bytes);
+                let n = tp.n_tiles.max(1) as usize;
+                out.survivors = per.chunks(n).take(pipes.phases.len()).map(|c| c.iter().sum()).collect();
+                let counts_bytes = gpu.read_buffer(&plan.counts, 0, 4)?;
+                out.survivors.extend(bytemuck::cast_slice::<u8, u32>(&counts_bytes).first().copied());
+                return Ok(out);
+            }
+            _ => {}
         }
         let counts_bytes = gpu.read_buffer(&plan.counts, 0, 64)?;
         let counts: &[u32] = bytemuck::cast_slice(&counts_bytes);
         out.survivors = counts.iter().take(self.groups.len() + 1).copied().collect();
         Ok(out)
-    }
-
-    /// The scan pass: OpenCV's scan order over the first pass's flags.
-    fn record_scan(&self, pass: &mut wgpu::ComputePass<'_>, plan: &Plan) {
-        let (x, y) = dims(plan.total_rows);
-        pass.set_pipeline(&self.scan);
-        pass.set_bind_group(0, &plan.scan_bg, &[]);
-        pass.dispatch_workgroups(x, y, 1);
-    }
-
-    /// Stage group `g`: its indirect arguments from the survivor count, then
-    /// its stages on the survivors.
-    fn record_group(&self, pass: &mut wgpu::ComputePass<'_>, plan: &Plan, g: usize) {
-        let Some((prep_bg, stage_bg)) = plan.group_bgs.get(g) else { return };
-        pass.set_pipeline(&self.prepare);
-        pass.set_bind_group(0, prep_bg, &[]);
-        pass.dispatch_workgroups(1, 1, 1);
-        pass.set_pipeline(&self.stages);
-        pass.set_bind_group(0, stage_bg, &[]);
-        pass.dispatch_workgroups_indirect(&plan.args, 12 * g as u64);
     }
 
     /// The GPU pyramid of the last [`GpuCascade::detect_raw_frame`] (tests).
@@ -729,28 +861,44 @@ impl GpuCascade {
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() })?;
         let mut enc = pre.unwrap_or_else(|| gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cascade") }));
         enc.clear_buffer(&plan.counts, 0, None);
+        if let Some(tp) = plan.tiled.as_ref() {
+            enc.clear_buffer(&tp.tile_counts, 0, None);
+        }
+        let gate = self.gate.as_ref().map(|g| &g.first_skin);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade"), timestamp_writes: None });
-            match (self.gate.as_ref(), plan.first_skin_bg.as_ref()) {
-                (Some(g), Some(bg)) => record_first(&mut pass, &g.first_skin, bg, plan),
-                _ => record_first(&mut pass, &self.first, &plan.first_bg, plan),
-            }
-            self.record_scan(&mut pass, plan);
-            for g in 0..plan.group_bgs.len() {
-                self.record_group(&mut pass, plan, g);
+            match (plan.storage.as_ref(), self.storage.as_ref(), plan.tiled.as_ref(), self.tiled.as_ref()) {
+                (Some(sp), Some(pipes), _, _) => {
+                    match (gate, sp.first_skin_bg.as_ref()) {
+                        (Some(g), Some(bg)) => record_first(&mut pass, g, bg, plan),
+                        _ => record_first(&mut pass, &pipes.first, &sp.first_bg, plan),
+                    }
+                    record_scan(&mut pass, pipes, sp, plan);
+                    for g in 0..sp.group_bgs.len() {
+                        record_group(&mut pass, pipes, sp, plan, g);
+                    }
+                }
+                (_, _, Some(tp), Some(pipes)) => tp.record(&mut pass, pipes, gate),
+                _ => return Err(GpuError::Input { kernel: "cascade", reason: "no passes for this plan".into() }.into()),
             }
         }
         gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
         let counts_bytes = gpu.read_buffer(&plan.counts, 0, 64)?;
         let counts: &[u32] = bytemuck::cast_slice(&counts_bytes);
-        let n = counts[groups];
-        if counts.iter().take(groups + 1).any(|&c| c > plan.capacity) {
+        // The final count and list: the last stage group's, or (tiled) the
+        // last phase's.
+        let (last, list) = match plan.tiled.as_ref() {
+            Some(tp) => (0, tp.final_list),
+            None => (groups, groups % 2),
+        };
+        let n = counts[last];
+        if counts.iter().take(last + 1).any(|&c| c > plan.capacity) {
             return Err(GpuError::Input { kernel: "cascade", reason: format!("survivor list overflow ({counts:?})") }.into());
         }
         if n == 0 {
             return Ok(Vec::new());
         }
-        let bytes = gpu.read_buffer(&plan.lists[groups % 2], 0, u64::from(n) * 8)?;
+        let bytes = gpu.read_buffer(&plan.lists[list], 0, u64::from(n) * 8)?;
         let items: &[u32] = bytemuck::cast_slice(&bytes);
         let mut out = Vec::with_capacity(n as usize);
         for e in items.chunks_exact(2) {

@@ -15,6 +15,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod tiles;
 mod xml;
 
 use std::path::{Path, PathBuf};

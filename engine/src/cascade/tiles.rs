@@ -1,0 +1,572 @@
+//! The cascade's passes with the integral images read from uniform tiles
+//! ([`IntegralSpace::Tiles`], the `tile_*` entry points of
+//! `shaders/cascade.wgsl`).
+//!
+//! On llvmpipe a storage read at a per-invocation address is a loop over the
+//! lanes (~5 ns an invocation) where a uniform read is a plain gather (~0.4
+//! ns), and nine tenths of the cascade's time is integral reads. A uniform
+//! binding holds 64 KiB, so each layer's tables are cut into tiles of
+//! [`TILE`] x [`TILE`] words that overlap by a window: every grid window
+//! whose origin lies in a tile's block reads only that tile. `tile_pack`
+//! copies the tiles out of the packed integral buffer; then every pass runs
+//! once per tile (its bind group binds the tile's slices) and each tile keeps
+//! its survivors in its own region of the lists, so that the next pass of
+//! a tile reads its own survivors only. The stage groups after stage 0 run
+//! in a few phases ([`tile_phases`]), each phase binding the uniform buffers
+//! of several groups at once. The arithmetic is the storage path's, so the
+//! candidates are identical (tested against the CPU twin).
+//!
+//! The cost is one dispatch per tile and pass (about 20-40 us each on
+//! llvmpipe) and a copy of every layer; on a real GPU the storage path's
+//! cached reads are cheap, so [`IntegralSpace::for_adapter`] picks tiles on
+//! CPU adapters only.
+
+use std::num::NonZeroU64;
+
+use wgpu::util::DeviceExt;
+
+use super::gpu::{Params, replace_block};
+use super::{Cascade, FeatureKind, ScaleLevel};
+use crate::{Gpu, GpuError};
+
+/// Side of a tile in words (`TILE` in the shader): 128 x 128 words = 64 KiB.
+pub const TILE: u32 = 128;
+const TILE_BYTES: u64 = (TILE * TILE * 4) as u64;
+const WG: u32 = 64;
+/// First binding of a phase's cascade uniform buffers (`cascade_J`).
+const PHASE_BINDING: u32 = 20;
+
+/// Where the cascade passes read the integral images from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum IntegralSpace {
+    /// The packed storage buffer, each pass over all windows at once: the
+    /// path for GPUs.
+    Storage,
+    /// Uniform tiles copied out of it, each pass once per tile: the path
+    /// for CPU adapters (see the module docs).
+    Tiles,
+}
+
+impl IntegralSpace {
+    /// Tiles on CPU adapters for cascades they fit ([`tiles_fit`]), else
+    /// storage.
+    pub fn for_adapter(gpu: &Gpu, cascade: &Cascade) -> Self {
+        if gpu.report().is_software() && tiles_fit(cascade) { Self::Tiles } else { Self::Storage }
+    }
+}
+
+/// True when a window of `c` and everything its features read fit one
+/// tile: the window plus its last row and column at most [`TILE`] words a
+/// side, every feature inside the window, and at least two stages (the
+/// last tiled phase writes the final list).
+pub fn tiles_fit(c: &Cascade) -> bool {
+    let (w, h) = (c.window.0 as i32, c.window.1 as i32);
+    let inside = |x0: i32, y0: i32, x1: i32, y1: i32| x0 >= 0 && y0 >= 0 && x1 <= w && y1 <= h;
+    let haar_ok = c.haar.iter().all(|f| {
+        f.rects.iter().zip(f.weights).all(|(r, wt)| {
+            let [x, y, rw, rh] = *r;
+            if wt == 0.0 {
+                true
+            } else if f.tilted {
+                inside(x - rh, y, x + rw, y + rw + rh)
+            } else {
+                inside(x, y, x + rw, y + rh)
+            }
+        })
+    });
+    let lbp_ok = c.lbp.iter().all(|&[x, y, cw, ch]| inside(x, y, x + 3 * cw, y + 3 * ch));
+    let [nx, ny, nw, nh] = c.norm_rect();
+    w >= 1
+        && h >= 1
+        && w < TILE as i32
+        && h < TILE as i32
+        && c.stages.len() >= 2
+        && inside(nx, ny, nx + nw, ny + nh)
+        && match c.kind {
+            FeatureKind::Haar => haar_ok,
+            FeatureKind::Lbp => lbp_ok,
+        }
+}
+
+/// Stage groups after stage 0 that run as phases of their own.
+const SINGLE_PHASES: usize = 3;
+
+/// How the tiled passes run the stage groups after stage 0 (indices into
+/// them): the first [`SINGLE_PHASES`] alone, then up to `budget` (the
+/// uniform buffers a phase may bind) in each phase. Survivors are compacted
+/// between phases only; within one, a lane that fails still runs with the
+/// others of its SIMD row until all of them have failed, and each phase
+/// costs a dispatch per tile. For the default cascade at 640x480 on
+/// llvmpipe: phases 1 | 2 | 5 groups took 720 ms a frame, 1 | 1 | 1 | 5
+/// took 665 ms, every group alone 682 ms.
+pub fn tile_phases(n_groups: usize, budget: usize) -> Vec<Vec<usize>> {
+    let budget = budget.max(1);
+    let mut out = Vec::new();
+    let (mut g, mut len) = (0, 1);
+    while g < n_groups {
+        let end = (g + len.min(budget)).min(n_groups);
+        out.push((g..end).collect());
+        g = end;
+        len = if out.len() < SINGLE_PHASES { 1 } else { budget };
+    }
+    out
+}
+
+/// The uniform buffers a tiled phase may bind for its stage groups: the
+/// adapter's per-stage limit less params, layers and two tile tables (the
+/// sum and the tilted sum).
+pub fn phase_budget(gpu: &Gpu) -> usize {
+    (gpu.device().limits().max_uniform_buffers_per_shader_stage as usize).saturating_sub(4)
+}
+
+const TILED_READS: &str = "\
+// IntegralSpace::Tiles (engine/src/cascade/tiles.rs): one tile's tables,
+// word (y - ty0) * TILE + (x - tx0).
+@group(0) @binding(10) var<uniform> tile_sum: array<vec4<u32>, 4096>;
+@group(0) @binding(11) var<uniform> tile_sq: array<vec4<u32>, 4096>;
+@group(0) @binding(12) var<uniform> tile_tilt: array<vec4<u32>, 4096>;
+
+// Word p of the sum and of the squared sum.
+fn ii_sum(l: Layer, p: u32) -> u32 {
+    return tile_sum[p >> 2u][p & 3u];
+}
+
+fn ii_sq(l: Layer, p: u32) -> u32 {
+    return tile_sq[p >> 2u][p & 3u];
+}
+
+// The sum or the tilted table's word p.
+fn ii_sum_or_tilt(l: Layer, tilted: bool, p: u32) -> u32 {
+    return select(tile_sum[p >> 2u][p & 3u], tile_tilt[p >> 2u][p & 3u], tilted);
+}
+";
+
+/// `src` (the cascade shader with its shape constants) for
+/// [`IntegralSpace::Tiles`]: tile readers in its INTEGRAL SPACE block, and
+/// in its TILE PHASES block one copy of the STAGE EVAL block per uniform
+/// buffer a phase binds (`cw_J`, `eval_stages_J`, ...), then each phase's
+/// evaluation and entry point `tile_phase_P`. `groups` are the stage groups
+/// after stage 0, `phases` index them.
+pub fn tiled_source(src: &str, groups: &[(u32, u32)], phases: &[Vec<usize>]) -> Result<String, GpuError> {
+    use std::fmt::Write as _;
+    let bad = |what: &str| GpuError::Shader { label: "cascade".into(), message: format!("{what} markers missing") };
+    let (b, e) = ("// STAGE EVAL BEGIN", "// STAGE EVAL END");
+    let block = src.find(b).zip(src.find(e)).map(|(i, j)| &src[i + b.len()..j]).ok_or_else(|| bad("STAGE EVAL"))?;
+    let mut out = String::new();
+    let nbind = phases.iter().map(Vec::len).max().unwrap_or(0);
+    for j in 0..nbind {
+        let _ = writeln!(
+            out,
+            "@group(0) @binding({}) var<uniform> cascade_{j}: array<vec4<u32>, 4096>;\n\nfn cw_{j}(i: u32) -> u32 {{\n    return cascade_{j}[i >> 2u][i & 3u];\n}}",
+            PHASE_BINDING + j as u32
+        );
+        let mut copy = block.replace("cw(", &format!("cw_{j}("));
+        for f in ["haar_rect", "haar_value", "lbp_code", "node_step", "eval_stages"] {
+            copy = copy.replace(&format!("{f}("), &format!("{f}_{j}("));
+        }
+        out.push_str(&copy);
+    }
+    for (p, phase) in phases.iter().enumerate() {
+        let _ = writeln!(out, "fn eval_phase_{p}(l: Layer, base: i32, vnf: f32) -> bool {{");
+        for (j, &g) in phase.iter().enumerate() {
+            let (from, to) = groups.get(g).copied().ok_or_else(|| GpuError::Shader {
+                label: "cascade".into(),
+                message: format!("phase {p} names stage group {g} of {}", groups.len()),
+            })?;
+            let _ = writeln!(out, "    if eval_stages_{j}(l, base, i32(TILE), vnf, {from}u, {to}u) != {to}u {{ return false; }}");
+        }
+        let _ = writeln!(
+            out,
+            "    return true;\n}}\n\n@compute @workgroup_size(64)\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n"
+        );
+    }
+    let src = replace_block(src, "INTEGRAL SPACE", TILED_READS)?;
+    replace_block(&src, "TILE PHASES", &out)
+}
+
+/// One tile of a layer: its integral origin, its block of grid windows
+/// and its region of the survivor lists.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Tile {
+    pub layer: u32,
+    /// Integral origin (`c0 * ystep`, `r0 * ystep`).
+    pub tx0: u32,
+    pub ty0: u32,
+    /// Grid windows `c0..c0 + gc` x `r0..r0 + gr`.
+    pub c0: u32,
+    pub r0: u32,
+    pub gc: u32,
+    pub gr: u32,
+    /// First entry of its list region (`gc * gr` entries).
+    pub list_base: u32,
+}
+
+/// A layer's tiles: its first tile, tiles per row, and the grid windows of
+/// a full tile (columns, rows).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct LayerTiles {
+    pub first: u32,
+    pub tiles_x: u32,
+    pub block: (u32, u32),
+}
+
+/// The tiles of every layer, row by row, and each layer's tile grid. A full
+/// tile holds the windows whose origins are at most `TILE - 1 - window`
+/// apart, so that a window and its last row and column stay in the tile.
+pub fn tile_layout(c: &Cascade, levels: &[ScaleLevel]) -> (Vec<Tile>, Vec<LayerTiles>) {
+    let mut tiles = Vec::new();
+    let mut per_layer = Vec::with_capacity(levels.len());
+    let mut list_base = 0;
+    for (k, l) in levels.iter().enumerate() {
+        let step = l.ystep.max(1);
+        let block = |win: u32| ((TILE - 1).saturating_sub(win) / step + 1).max(1);
+        let (bx, by) = (block(c.window.0), block(c.window.1));
+        let (cols, rows) = (l.scan_width.div_ceil(step), l.scan_height.div_ceil(step));
+        let lt = LayerTiles { first: tiles.len() as u32, tiles_x: cols.div_ceil(bx), block: (bx, by) };
+        for r0 in (0..rows).step_by(by as usize) {
+            for c0 in (0..cols).step_by(bx as usize) {
+                let (gc, gr) = (bx.min(cols - c0), by.min(rows - r0));
+                tiles.push(Tile { layer: k as u32, tx0: c0 * step, ty0: r0 * step, c0, r0, gc, gr, list_base });
+                list_base += gc * gr;
+            }
+        }
+        per_layer.push(lt);
+    }
+    (tiles, per_layer)
+}
+
+/// The tiled pipelines of a [`super::gpu::GpuCascade`].
+#[derive(Debug)]
+pub(super) struct TiledPipes {
+    pub pack: wgpu::ComputePipeline,
+    pub first: wgpu::ComputePipeline,
+    pub scan: wgpu::ComputePipeline,
+    pub prepare: wgpu::ComputePipeline,
+    /// `tile_phase_P` and the stage groups it runs.
+    pub phases: Vec<(wgpu::ComputePipeline, Vec<usize>)>,
+}
+
+impl TiledPipes {
+    pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule, phases: Vec<Vec<usize>>) -> Result<Self, GpuError> {
+        Ok(Self {
+            pack: gpu.compute_pipeline("cascade tile_pack", module, "tile_pack")?,
+            first: gpu.compute_pipeline("cascade tile_first", module, "tile_first")?,
+            scan: gpu.compute_pipeline("cascade tile_scan", module, "tile_scan")?,
+            prepare: gpu.compute_pipeline("cascade tile_prepare", module, "tile_prepare")?,
+            phases: phases
+                .into_iter()
+                .enumerate()
+                .map(|(p, g)| Ok((gpu.compute_pipeline("cascade tile_phase", module, &format!("tile_phase_{p}"))?, g)))
+                .collect::<Result<_, GpuError>>()?,
+        })
+    }
+}
+
+/// What the tiled passes of one frame geometry bind.
+#[derive(Debug)]
+pub(super) struct TiledPlan {
+    pub n_tiles: u32,
+    n_tables: u32,
+    /// Survivor counters: (phases + 1) x tiles.
+    pub tile_counts: wgpu::Buffer,
+    args: wgpu::Buffer,
+    /// (bind group, tiles) of each tile buffer's pack dispatch.
+    pack_bgs: Vec<(wgpu::BindGroup, u32)>,
+    /// Workgroups of each tile's first pass, and its bind groups (plain and
+    /// skin-gated).
+    first_groups: Vec<u32>,
+    first_bgs: Vec<wgpu::BindGroup>,
+    first_skin_bgs: Vec<wgpu::BindGroup>,
+    scan_bg: wgpu::BindGroup,
+    /// Per phase: the prepare bind group, then each tile's.
+    phase_bgs: Vec<(wgpu::BindGroup, Vec<wgpu::BindGroup>)>,
+    total_rows: u32,
+    /// The list the last phase writes the candidates to.
+    pub final_list: usize,
+}
+
+/// What [`TiledPlan::new`] binds from the plan.
+pub(super) struct TiledInputs<'a> {
+    pub cascade: &'a Cascade,
+    pub tiles: &'a [Tile],
+    pub ii: &'a wgpu::Buffer,
+    pub layers: &'a wgpu::Buffer,
+    pub words: &'a [wgpu::Buffer],
+    pub flags: &'a wgpu::Buffer,
+    pub lists: &'a [wgpu::Buffer; 2],
+    pub counts: &'a wgpu::Buffer,
+    pub capacity: u32,
+    pub total_rows: u32,
+    pub skin_min: u32,
+    /// The gate's pipeline and skin integral, when gated.
+    pub gate: Option<(&'a wgpu::ComputePipeline, &'a wgpu::Buffer)>,
+}
+
+fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() }
+}
+
+fn slice(binding: u32, buffer: &wgpu::Buffer, offset: u64, size: u64) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry {
+        binding,
+        resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding { buffer, offset, size: NonZeroU64::new(size) }),
+    }
+}
+
+impl TiledPlan {
+    pub fn new(gpu: &Gpu, pipes: &TiledPipes, inp: &TiledInputs<'_>) -> Result<Self, GpuError> {
+        let dev = gpu.device();
+        let limits = dev.limits();
+        let n_tiles = inp.tiles.len() as u32;
+        let haar = inp.cascade.kind == FeatureKind::Haar;
+        let n_tables = 1 + u32::from(haar) + u32::from(haar && inp.cascade.has_tilted);
+        let table_of = |b: u32| -> Option<u32> {
+            match b {
+                0 => Some(0),
+                1 if haar => Some(1),
+                2 if haar && inp.cascade.has_tilted => Some(2),
+                _ => None,
+            }
+        };
+        // Tile buffers: as many tiles each as one storage binding holds.
+        let per_buf = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) / (u64::from(n_tables) * TILE_BYTES);
+        let per_buf = per_buf.max(1) as u32;
+        let tile_bufs: Vec<wgpu::Buffer> = (0..n_tiles.div_ceil(per_buf))
+            .map(|b| {
+                let n = per_buf.min(n_tiles - b * per_buf);
+                dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("cascade tiles"),
+                    size: u64::from(n) * u64::from(n_tables) * TILE_BYTES,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE,
+                    mapped_at_creation: false,
+                })
+            })
+            .collect();
+        // Tile t's table b (the sum where the cascade has no such table:
+        // every tile entry point binds all three).
+        let tile_slice = |binding: u32, t: u32, b: u32| {
+            let local = u64::from(t % per_buf);
+            let tb = u64::from(table_of(b).unwrap_or(0));
+            slice(binding, &tile_bufs[(t / per_buf) as usize], (local * u64::from(n_tables) + tb) * TILE_BYTES, TILE_BYTES)
+        };
+        let table: Vec<u32> = inp
+            .tiles
+            .iter()
+            .flat_map(|t| [t.layer, t.tx0, t.ty0, t.list_base, t.gc * t.gr, 0, 0, 0])
+            .collect();
+        let tile_table = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cascade tile table"),
+            contents: bytemuck::cast_slice(&table),
+            usage: wgpu::BufferUsages::STORAGE,
+        });
+        let n_phases = pipes.phases.len() as u32;
+        let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let tile_counts = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cascade tile counts"),
+            size: u64::from((n_phases + 1) * n_tiles).max(4) * 4,
+            usage: storage | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let args = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cascade tile indirect"),
+            size: u64::from(n_phases * n_tiles).max(1) * 12,
+            usage: storage | wgpu::BufferUsages::INDIRECT,
+            mapped_at_creation: false,
+        });
+        // Every dispatch's Params in a slot of one uniform buffer.
+        let align = u64::from(limits.min_uniform_buffer_offset_alignment).max(1);
+        let slot = (size_of::<Params>() as u64).div_ceil(align) * align;
+        let mut slots: Vec<Params> = Vec::new();
+        let base = Params { capacity: inp.capacity, skin_min: inp.skin_min, n_tiles, n_tables, ..Params::default() };
+        let for_tile = |t: &Tile, p: Params| Params {
+            layer: t.layer,
+            tx0: t.tx0,
+            ty0: t.ty0,
+            c0: t.c0,
+            r0: t.r0,
+            gc: t.gc,
+            gr: t.gr,
+            list_base: t.list_base,
+            tile_cap: t.gc * t.gr,
+            ..p
+        };
+        let pack_slot0 = slots.len();
+        for b in 0..tile_bufs.len() as u32 {
+            slots.push(Params { tile_base: b * per_buf, ..base });
+        }
+        let first_slot0 = slots.len();
+        for (i, t) in inp.tiles.iter().enumerate() {
+            slots.push(for_tile(t, Params { tile: i as u32, ..base }));
+        }
+        let phase_slot0 = slots.len();
+        for p in 0..n_phases {
+            slots.push(Params { count_in: p * n_tiles, args_slot: p * n_tiles, ..base });
+            for (i, t) in inp.tiles.iter().enumerate() {
+                let i = i as u32;
+                slots.push(for_tile(
+                    t,
+                    Params {
+                        tile: i,
+                        count_in: p * n_tiles + i,
+                        count_out: (p + 1) * n_tiles + i,
+                        out_global: u32::from(p + 1 == n_phases),
+                        ..base
+                    },
+                ));
+            }
+        }
+        let mut bytes = vec![0u8; slots.len() * slot as usize];
+        for (i, p) in slots.iter().enumerate() {
+            let at = i * slot as usize;
+            bytes[at..at + size_of::<Params>()].copy_from_slice(bytemuck::bytes_of(p));
+        }
+        let params = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cascade tile params"),
+            contents: &bytes,
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        let psize = size_of::<Params>() as u64;
+        let pslot = |i: usize| slice(0, &params, i as u64 * slot, psize);
+        let bg = |pipe: &wgpu::ComputePipeline, entries: &[wgpu::BindGroupEntry<'_>]| {
+            dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cascade tiles"),
+                layout: &pipe.get_bind_group_layout(0),
+                entries,
+            })
+        };
+        let words0 = inp.words.first().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no stage words".into() })?;
+        gpu.scoped(|| -> Result<Self, GpuError> {
+            let pack_bgs = tile_bufs
+                .iter()
+                .enumerate()
+                .map(|(b, buf)| {
+                    let n = per_buf.min(n_tiles - b as u32 * per_buf);
+                    let e = [pslot(pack_slot0 + b), entry(1, inp.ii), entry(2, inp.layers), entry(15, &tile_table), entry(16, buf)];
+                    (bg(&pipes.pack, &e), n)
+                })
+                .collect();
+            let first_for = |pipe: &wgpu::ComputePipeline, i: usize, skin: Option<&wgpu::Buffer>| {
+                let t = i as u32;
+                let mut e = vec![
+                    pslot(first_slot0 + i),
+                    entry(2, inp.layers),
+                    entry(3, words0),
+                    entry(4, inp.flags),
+                    tile_slice(10, t, 0),
+                    tile_slice(11, t, 1),
+                    tile_slice(12, t, 2),
+                ];
+                if let Some(s) = skin {
+                    e.push(entry(9, s));
+                }
+                bg(pipe, &e)
+            };
+            let first_bgs = (0..inp.tiles.len()).map(|i| first_for(&pipes.first, i, None)).collect();
+            let first_skin_bgs = match inp.gate {
+                Some((pipe, skin)) => (0..inp.tiles.len()).map(|i| first_for(pipe, i, Some(skin))).collect(),
+                None => Vec::new(),
+            };
+            let scan_bg = bg(
+                &pipes.scan,
+                &[entry(2, inp.layers), entry(4, inp.flags), entry(6, &inp.lists[0]), entry(14, &tile_counts), entry(15, &tile_table)],
+            );
+            let mut phase_bgs = Vec::new();
+            let mut s = phase_slot0;
+            for (p, (pipe, groups)) in pipes.phases.iter().enumerate() {
+                let prep = bg(&pipes.prepare, &[pslot(s), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)]);
+                s += 1;
+                let (src, dst) = (&inp.lists[p % 2], &inp.lists[(p + 1) % 2]);
+                let mut per_tile = Vec::with_capacity(inp.tiles.len());
+                for t in 0..n_tiles {
+                    let mut e = vec![
+                        pslot(s),
+                        entry(2, inp.layers),
+                        entry(5, src),
+                        entry(6, dst),
+                        entry(7, inp.counts),
+                        entry(14, &tile_counts),
+                        tile_slice(10, t, 0),
+                        tile_slice(12, t, 2),
+                    ];
+                    for (j, &g) in groups.iter().enumerate() {
+                        let w = inp.words.get(g + 1).ok_or_else(|| GpuError::Input {
+                            kernel: "cascade",
+                            reason: format!("phase {p} names stage group {g}"),
+                        })?;
+                        e.push(entry(PHASE_BINDING + j as u32, w));
+                    }
+                    per_tile.push(bg(pipe, &e));
+                    s += 1;
+                }
+                phase_bgs.push((prep, per_tile));
+            }
+            Ok(Self {
+                n_tiles,
+                n_tables,
+                tile_counts,
+                args,
+                pack_bgs,
+                first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
+                first_bgs,
+                first_skin_bgs,
+                scan_bg,
+                phase_bgs,
+                total_rows: inp.total_rows,
+                final_list: pipes.phases.len() % 2,
+            })
+        })?
+    }
+
+    /// Copies the tiles out of the integral buffer.
+    pub fn record_pack(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
+        pass.set_pipeline(&pipes.pack);
+        for (bg, n) in &self.pack_bgs {
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups(TILE * TILE / 4 / WG, *n, self.n_tables);
+        }
+    }
+
+    /// The first pass of every tile (`gate`: the skin-gated pipeline).
+    pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&wgpu::ComputePipeline>) {
+        let (pipe, bgs) = match gate {
+            Some(g) if !self.first_skin_bgs.is_empty() => (g, &self.first_skin_bgs),
+            _ => (&pipes.first, &self.first_bgs),
+        };
+        pass.set_pipeline(pipe);
+        for (bg, &groups) in bgs.iter().zip(&self.first_groups) {
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
+        }
+    }
+
+    /// OpenCV's scan order, into each tile's list.
+    pub fn record_scan(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
+        let (x, y) = super::gpu::dims(self.total_rows);
+        pass.set_pipeline(&pipes.scan);
+        pass.set_bind_group(0, &self.scan_bg, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Phase `p` of every tile on its survivors.
+    pub fn record_phase(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, p: usize) {
+        let (Some((prep, per_tile)), Some((pipe, _))) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
+        pass.set_pipeline(&pipes.prepare);
+        pass.set_bind_group(0, prep, &[]);
+        pass.dispatch_workgroups(self.n_tiles.div_ceil(WG), 1, 1);
+        pass.set_pipeline(pipe);
+        for (t, bg) in per_tile.iter().enumerate() {
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups_indirect(&self.args, 12 * (p as u64 * u64::from(self.n_tiles) + t as u64));
+        }
+    }
+
+    /// Every tiled pass of a frame.
+    pub fn record(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&wgpu::ComputePipeline>) {
+        self.record_pack(pass, pipes);
+        self.record_first(pass, pipes, gate);
+        self.record_scan(pass, pipes);
+        for p in 0..pipes.phases.len() {
+            self.record_phase(pass, pipes, p);
+        }
+    }
+}
