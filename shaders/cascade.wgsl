@@ -393,6 +393,14 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
 
 // STAGE EVAL END
 
+// FIRST STAGE BEGIN
+// Stage 0 of the first pass: the tiled source (engine/src/cascade/tiles.rs)
+// puts the stage here as straight-line code when it can.
+fn first_stage_passes(l: Layer, base: i32, stride: i32, vnf: f32) -> bool {
+    return eval_stages(l, base, stride, vnf, 0u, 1u) != 0u;
+}
+// FIRST STAGE END
+
 // 0 = flat (rejected), else the normalisation factor (1.0 for LBP).
 fn variance_norm(l: Layer, base: i32, stride: i32) -> f32 {
     if LBP { return 1.0; }
@@ -495,7 +503,7 @@ fn judge_first(i: u32, l: Layer, base: i32, stride: i32) {
         flags[i] = 0u;
         return;
     }
-    if eval_stages(l, base, stride, vnf, 0u, 1u) == 0u {
+    if !first_stage_passes(l, base, stride, vnf) {
         flags[i] = 1u;
     } else {
         flags[i] = bitcast<u32>(vnf);

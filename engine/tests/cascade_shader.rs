@@ -6,7 +6,7 @@
 
 use marionette_engine::cascade::Cascade;
 use marionette_engine::cascade::gpu::{UNIFORM_WORDS, shader_source, stage_words, uniform_stage_groups};
-use marionette_engine::cascade::tiles::{TILE, tile_layout, tile_phases, tiled_source, tiles_fit};
+use marionette_engine::cascade::tiles::{BAKED_STUMPS, TILE, baked_stage_fns, tile_layout, tile_phases, tiled_source, tiles_fit};
 use marionette_engine::cascade::{DetectParams, scale_levels};
 
 #[test]
@@ -55,7 +55,17 @@ fn every_specialised_cascade_shader_validates() {
                 let flat: Vec<usize> = phases.iter().flatten().copied().collect();
                 assert_eq!(flat, (0..after.len()).collect::<Vec<_>>(), "{}", path.display());
                 assert!(phases.iter().all(|p| !p.is_empty() && p.len() <= budget));
-                validate(path, &tiled_source(&shader_source(&c).unwrap(), after, &phases).unwrap());
+                let (src, bound) = tiled_source(&c, &shader_source(&c).unwrap(), after, &phases).unwrap();
+                validate(path, &src);
+                // Haar stump cascades get their leading stages baked; a phase
+                // binds the uniform buffers of its other groups only.
+                let (_, baked) = baked_stage_fns(&c, BAKED_STUMPS);
+                let haar = c.kind == marionette_engine::cascade::FeatureKind::Haar;
+                assert_eq!(baked > 0, haar && c.is_stump_based(), "{}", path.display());
+                for (p, b) in phases.iter().zip(&bound) {
+                    let unbaked: Vec<usize> = p.iter().copied().filter(|&g| after[g].1 as usize > baked).collect();
+                    assert_eq!(b, &unbaked, "{}", path.display());
+                }
             }
         }
     }

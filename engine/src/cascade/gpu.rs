@@ -405,9 +405,9 @@ impl GpuCascade {
         }
         let groups = all_groups.split_off(1.min(all_groups.len()));
         let phases = tile_phases(groups.len(), phase_budget(gpu));
-        let src = match space {
-            IntegralSpace::Storage => shader_source(cascade)?,
-            IntegralSpace::Tiles => tiled_source(&shader_source(cascade)?, &groups, &phases)?,
+        let (src, bound) = match space {
+            IntegralSpace::Storage => (shader_source(cascade)?, Vec::new()),
+            IntegralSpace::Tiles => tiled_source(cascade, &shader_source(cascade)?, &groups, &phases)?,
         };
         let t = std::time::Instant::now();
         let module = gpu.shader("cascade", &src)?;
@@ -421,7 +421,7 @@ impl GpuCascade {
                 }),
                 None,
             ),
-            IntegralSpace::Tiles => (None, Some(TiledPipes::new(gpu, &module, phases)?)),
+            IntegralSpace::Tiles => (None, Some(TiledPipes::new(gpu, &module, phases, bound)?)),
         };
         let words = all_groups
             .iter()
@@ -468,13 +468,11 @@ impl GpuCascade {
             (None, _) => None,
             (Some(params), Some(g)) => Some(Gate { params, mask: None, ..g }),
             (Some(params), None) => {
-                let entry = if self.tiled.is_some() { "tile_first_skin" } else { "first_skin" };
-                Some(Gate {
-                    params,
-                    skin: Skin::new(gpu)?,
-                    first_skin: gpu.compute_pipeline("cascade first_skin", &self.module, entry)?,
-                    mask: None,
-                })
+                let first_skin = match self.space {
+                    IntegralSpace::Tiles => TiledPipes::first_skin(gpu, &self.module)?,
+                    IntegralSpace::Storage => gpu.compute_pipeline("cascade first_skin", &self.module, "first_skin")?,
+                };
+                Some(Gate { params, skin: Skin::new(gpu)?, first_skin, mask: None })
             }
         };
         Ok(())
@@ -815,7 +813,8 @@ impl GpuCascade {
                     &mut out,
                 )?;
                 run(format!("tile scan: {} rows", plan.total_rows), &|pass| tp.record_scan(pass, pipes), &mut out)?;
-                for (p, (_, groups)) in pipes.phases.iter().enumerate() {
+                for (p, phase) in pipes.phases.iter().enumerate() {
+                    let groups = &phase.groups;
                     let from = groups.first().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.0);
                     let to = groups.last().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.1);
                     run(format!("tile phase {p}: stages {from}..{to}"), &|pass| tp.record_phase(pass, pipes, p), &mut out)?;

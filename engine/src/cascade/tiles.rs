@@ -141,22 +141,127 @@ fn ii_sum_or_tilt(l: Layer, tilted: bool, p: u32) -> u32 {
 }
 ";
 
+/// Stumps the tiled source bakes into straight-line code at most
+/// ([`baked_stage_fns`]): stages 0-7 of the default cascade (323 stumps).
+/// llvmpipe compiles the pipelines in about a second at this size; 900
+/// stumps took 10 s, all 2913 of the default cascade 49 s, for 460 -> 380
+/// and 356 ms a 640x480 frame.
+pub const BAKED_STUMPS: usize = 330;
+
+/// The leading stages of `c` whose trees are all Haar stumps, while their
+/// stumps total at most `max_stumps`, as WGSL functions `baked_stage_S(l,
+/// base, stride, vnf) -> bool` (the window passes stage S) with the
+/// cascade's numbers as exact constants: the generic path's arithmetic in
+/// its order. Returns the code and how many stages it holds.
+///
+/// Why: llvmpipe loads a uniform word at an address it cannot prove
+/// uniform (any address read from memory or a loop counter, so every
+/// cascade word of the generic loop) with an 8-lane gather; here only the
+/// integral reads remain.
+pub fn baked_stage_fns(c: &Cascade, max_stumps: usize) -> (String, usize) {
+    use std::fmt::Write as _;
+    let mut out = String::new();
+    if c.kind != FeatureKind::Haar {
+        return (out, 0);
+    }
+    let (mut stumps, mut baked) = (0usize, 0usize);
+    let f32c = |v: f32| format!("bitcast<f32>({:#010x}u)", v.to_bits());
+    let fixed = |v: i64| format!("vec2<u32>({:#010x}u, {:#010x}u)", v as u32, (v >> 32) as u32);
+    for (si, st) in c.stages.iter().enumerate() {
+        let Some(trees) = c.trees.get(st.first_tree as usize..(st.first_tree + st.ntrees) as usize) else { break };
+        let stump = |t: &super::Tree| {
+            t.node_count == 1 && c.nodes.get(t.first_node as usize).is_some_and(|n| n.left <= 0 && n.right <= 0)
+        };
+        if !trees.iter().all(stump) || stumps + trees.len() > max_stumps {
+            break;
+        }
+        let mut body = String::new();
+        for t in trees {
+            let (Some(n), leaf) = (c.nodes.get(t.first_node as usize), |idx: i32| c.leaf_fixed((t.first_leaf as i32 - idx) as usize))
+            else {
+                return (String::new(), 0);
+            };
+            let Some(f) = c.haar.get(n.feature as usize) else { return (String::new(), 0) };
+            let _ = writeln!(body, "    {{\n        var v = 0.0;");
+            for (r, w) in f.rects.iter().zip(f.weights) {
+                if w == 0.0 && std::ptr::eq(r, &f.rects[2]) {
+                    break;
+                }
+                let sum = if f.tilted {
+                    format!("any_sum(l, base, stride, {}, {}, {}, {}, true)", r[0], r[1], r[2], r[3])
+                } else {
+                    format!("rect_sum(l, base, stride, {}, {}, {}, {})", r[0], r[1], r[2], r[3])
+                };
+                let _ = writeln!(body, "        v = v + {} * f32(bitcast<i32>({sum}));", f32c(w));
+            }
+            let _ = writeln!(
+                body,
+                "        sum = add64(sum, select({}, {}, v * vnf < {}));\n    }}",
+                fixed(leaf(n.right)),
+                fixed(leaf(n.left)),
+                f32c(n.threshold)
+            );
+        }
+        let _ = writeln!(
+            out,
+            "fn baked_stage_{si}(l: Layer, base: i32, stride: i32, vnf: f32) -> bool {{\n    var sum = vec2<u32>(0u, 0u);\n{body}    return ge64s(sum, {});\n}}\n",
+            fixed(c.stage_threshold_fixed(si))
+        );
+        stumps += trees.len();
+        baked += 1;
+    }
+    (out, baked)
+}
+
 /// `src` (the cascade shader with its shape constants) for
 /// [`IntegralSpace::Tiles`]: tile readers in its INTEGRAL SPACE block, and
 /// in its TILE PHASES block one copy of the STAGE EVAL block per uniform
 /// buffer a phase binds (`cw_J`, `eval_stages_J`, ...), then each phase's
-/// evaluation and entry point `tile_phase_P`. `groups` are the stage groups
-/// after stage 0, `phases` index them.
-pub fn tiled_source(src: &str, groups: &[(u32, u32)], phases: &[Vec<usize>]) -> Result<String, GpuError> {
+/// evaluation and entry point `tile_phase_P`, with the leading stump stages
+/// baked ([`baked_stage_fns`]). `groups` are the stage groups after stage 0,
+/// `phases` index them. Returns the source and, for each phase, the groups
+/// whose uniform buffers it binds (`cascade_J` in order: the groups that are
+/// not baked).
+pub fn tiled_source(
+    cascade: &Cascade,
+    src: &str,
+    groups: &[(u32, u32)],
+    phases: &[Vec<usize>],
+) -> Result<(String, Vec<Vec<usize>>), GpuError> {
     use std::fmt::Write as _;
     let bad = |what: &str| GpuError::Shader { label: "cascade".into(), message: format!("{what} markers missing") };
     let (b, e) = ("// STAGE EVAL BEGIN", "// STAGE EVAL END");
     let block = src.find(b).zip(src.find(e)).map(|(i, j)| &src[i + b.len()..j]).ok_or_else(|| bad("STAGE EVAL"))?;
-    let mut out = String::new();
-    let nbind = phases.iter().map(Vec::len).max().unwrap_or(0);
-    for j in 0..nbind {
+    // Each phase: baked stages as calls, other groups through the copy of
+    // the STAGE EVAL block that reads the group's uniform buffer.
+    let (mut out, baked) = baked_stage_fns(cascade, BAKED_STUMPS);
+    let mut bound = vec![Vec::new(); phases.len()];
+    for (p, phase) in phases.iter().enumerate() {
+        let _ = writeln!(out, "fn eval_phase_{p}(l: Layer, base: i32, vnf: f32) -> bool {{");
+        for &g in phase {
+            let (from, to) = groups.get(g).copied().ok_or_else(|| GpuError::Shader {
+                label: "cascade".into(),
+                message: format!("phase {p} names stage group {g} of {}", groups.len()),
+            })?;
+            if to as usize <= baked {
+                for si in from..to {
+                    let _ = writeln!(out, "    if !baked_stage_{si}(l, base, i32(TILE), vnf) {{ return false; }}");
+                }
+            } else {
+                let j = bound[p].len();
+                bound[p].push(g);
+                let _ = writeln!(out, "    if eval_stages_{j}(l, base, i32(TILE), vnf, {from}u, {to}u) != {to}u {{ return false; }}");
+            }
+        }
         let _ = writeln!(
             out,
+            "    return true;\n}}\n\n@compute @workgroup_size(64)\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n"
+        );
+    }
+    let mut copies = String::new();
+    for j in 0..bound.iter().map(Vec::len).max().unwrap_or(0) {
+        let _ = writeln!(
+            copies,
             "@group(0) @binding({}) var<uniform> cascade_{j}: array<vec4<u32>, 4096>;\n\nfn cw_{j}(i: u32) -> u32 {{\n    return cascade_{j}[i >> 2u][i & 3u];\n}}",
             PHASE_BINDING + j as u32
         );
@@ -164,24 +269,16 @@ pub fn tiled_source(src: &str, groups: &[(u32, u32)], phases: &[Vec<usize>]) -> 
         for f in ["haar_rect", "haar_value", "lbp_code", "node_step", "eval_stages"] {
             copy = copy.replace(&format!("{f}("), &format!("{f}_{j}("));
         }
-        out.push_str(&copy);
-    }
-    for (p, phase) in phases.iter().enumerate() {
-        let _ = writeln!(out, "fn eval_phase_{p}(l: Layer, base: i32, vnf: f32) -> bool {{");
-        for (j, &g) in phase.iter().enumerate() {
-            let (from, to) = groups.get(g).copied().ok_or_else(|| GpuError::Shader {
-                label: "cascade".into(),
-                message: format!("phase {p} names stage group {g} of {}", groups.len()),
-            })?;
-            let _ = writeln!(out, "    if eval_stages_{j}(l, base, i32(TILE), vnf, {from}u, {to}u) != {to}u {{ return false; }}");
-        }
-        let _ = writeln!(
-            out,
-            "    return true;\n}}\n\n@compute @workgroup_size(64)\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n"
-        );
+        copies.push_str(&copy);
     }
     let src = replace_block(src, "INTEGRAL SPACE", TILED_READS)?;
-    replace_block(&src, "TILE PHASES", &out)
+    let src = if baked > 0 {
+        let first = "fn first_stage_passes(l: Layer, base: i32, stride: i32, vnf: f32) -> bool {\n    return baked_stage_0(l, base, stride, vnf);\n}\n";
+        replace_block(&src, "FIRST STAGE", first)?
+    } else {
+        src
+    };
+    Ok((replace_block(&src, "TILE PHASES", &format!("{copies}{out}"))?, bound))
 }
 
 /// One tile of a layer: its integral origin, its block of grid windows
@@ -242,23 +339,107 @@ pub(super) struct TiledPipes {
     pub first: wgpu::ComputePipeline,
     pub scan: wgpu::ComputePipeline,
     pub prepare: wgpu::ComputePipeline,
-    /// `tile_phase_P` and the stage groups it runs.
-    pub phases: Vec<(wgpu::ComputePipeline, Vec<usize>)>,
+    pub phases: Vec<TilePhase>,
+}
+
+/// One phase of the tiled passes.
+#[derive(Debug)]
+pub(super) struct TilePhase {
+    /// `tile_phase_P`.
+    pub pipeline: wgpu::ComputePipeline,
+    /// The stage groups it runs.
+    pub groups: Vec<usize>,
+    /// Those whose uniform buffers it binds (the others are baked).
+    pub bound: Vec<usize>,
+}
+
+/// How a tiled entry point sees a binding.
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Uniform,
+    Read,
+    ReadWrite,
+}
+
+use Slot::{Read, ReadWrite, Uniform};
+
+const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
+const FIRST: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (11, Uniform), (12, Uniform)];
+const SKIN: (u32, Slot) = (9, Read);
+const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
+const PREPARE: &[(u32, Slot)] = &[(0, Uniform), (8, ReadWrite), (14, ReadWrite), (15, Read)];
+const PHASE: &[(u32, Slot)] =
+    &[(0, Uniform), (2, Uniform), (5, Read), (6, ReadWrite), (7, ReadWrite), (14, ReadWrite), (10, Uniform), (12, Uniform)];
+
+/// A pipeline of `entry` with an explicit layout of `slots`: which of the
+/// tile tables and cascade buffers an entry point reads depends on what is
+/// baked, so the bind groups bind one fixed set and the layout says so.
+fn pipeline(gpu: &Gpu, module: &wgpu::ShaderModule, entry: &str, slots: &[(u32, Slot)]) -> Result<wgpu::ComputePipeline, GpuError> {
+    let dev = gpu.device();
+    let entries: Vec<wgpu::BindGroupLayoutEntry> = slots
+        .iter()
+        .map(|&(binding, slot)| wgpu::BindGroupLayoutEntry {
+            binding,
+            visibility: wgpu::ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: match slot {
+                    Uniform => wgpu::BufferBindingType::Uniform,
+                    Read => wgpu::BufferBindingType::Storage { read_only: true },
+                    ReadWrite => wgpu::BufferBindingType::Storage { read_only: false },
+                },
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        })
+        .collect();
+    gpu.scoped(|| {
+        let bgl = dev.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor { label: Some(entry), entries: &entries });
+        let layout = dev.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some(entry),
+            bind_group_layouts: &[Some(&bgl)],
+            immediate_size: 0,
+        });
+        dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(entry),
+            layout: Some(&layout),
+            module,
+            entry_point: Some(entry),
+            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            cache: None,
+        })
+    })
+    .map_err(|e| GpuError::Shader { label: format!("cascade::{entry}"), message: e.to_string() })
 }
 
 impl TiledPipes {
-    pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule, phases: Vec<Vec<usize>>) -> Result<Self, GpuError> {
+    /// `phases` and, for each, the groups whose uniform buffers it binds
+    /// ([`tiled_source`]).
+    pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule, phases: Vec<Vec<usize>>, bound: Vec<Vec<usize>>) -> Result<Self, GpuError> {
         Ok(Self {
-            pack: gpu.compute_pipeline("cascade tile_pack", module, "tile_pack")?,
-            first: gpu.compute_pipeline("cascade tile_first", module, "tile_first")?,
-            scan: gpu.compute_pipeline("cascade tile_scan", module, "tile_scan")?,
-            prepare: gpu.compute_pipeline("cascade tile_prepare", module, "tile_prepare")?,
+            pack: pipeline(gpu, module, "tile_pack", PACK)?,
+            first: pipeline(gpu, module, "tile_first", FIRST)?,
+            scan: pipeline(gpu, module, "tile_scan", SCAN)?,
+            prepare: pipeline(gpu, module, "tile_prepare", PREPARE)?,
             phases: phases
                 .into_iter()
+                .zip(bound)
                 .enumerate()
-                .map(|(p, g)| Ok((gpu.compute_pipeline("cascade tile_phase", module, &format!("tile_phase_{p}"))?, g)))
+                .map(|(p, (groups, bound))| {
+                    let mut slots = PHASE.to_vec();
+                    slots.extend((0..bound.len() as u32).map(|j| (PHASE_BINDING + j, Uniform)));
+                    let pipeline = pipeline(gpu, module, &format!("tile_phase_{p}"), &slots)?;
+                    Ok(TilePhase { pipeline, groups, bound })
+                })
                 .collect::<Result<_, GpuError>>()?,
         })
+    }
+
+    /// The skin-gated first pass (`tile_first_skin`).
+    pub fn first_skin(gpu: &Gpu, module: &wgpu::ShaderModule) -> Result<wgpu::ComputePipeline, GpuError> {
+        let mut slots = FIRST.to_vec();
+        slots.push(SKIN);
+        pipeline(gpu, module, "tile_first_skin", &slots)
     }
 }
 
@@ -472,7 +653,7 @@ impl TiledPlan {
             );
             let mut phase_bgs = Vec::new();
             let mut s = phase_slot0;
-            for (p, (pipe, groups)) in pipes.phases.iter().enumerate() {
+            for (p, phase) in pipes.phases.iter().enumerate() {
                 let prep = bg(&pipes.prepare, &[pslot(s), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)]);
                 s += 1;
                 let (src, dst) = (&inp.lists[p % 2], &inp.lists[(p + 1) % 2]);
@@ -488,14 +669,14 @@ impl TiledPlan {
                         tile_slice(10, t, 0),
                         tile_slice(12, t, 2),
                     ];
-                    for (j, &g) in groups.iter().enumerate() {
+                    for (j, &g) in phase.bound.iter().enumerate() {
                         let w = inp.words.get(g + 1).ok_or_else(|| GpuError::Input {
                             kernel: "cascade",
                             reason: format!("phase {p} names stage group {g}"),
                         })?;
                         e.push(entry(PHASE_BINDING + j as u32, w));
                     }
-                    per_tile.push(bg(pipe, &e));
+                    per_tile.push(bg(&phase.pipeline, &e));
                     s += 1;
                 }
                 phase_bgs.push((prep, per_tile));
@@ -549,11 +730,11 @@ impl TiledPlan {
 
     /// Phase `p` of every tile on its survivors.
     pub fn record_phase(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, p: usize) {
-        let (Some((prep, per_tile)), Some((pipe, _))) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
+        let (Some((prep, per_tile)), Some(phase)) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
         pass.set_pipeline(&pipes.prepare);
         pass.set_bind_group(0, prep, &[]);
         pass.dispatch_workgroups(self.n_tiles.div_ceil(WG), 1, 1);
-        pass.set_pipeline(pipe);
+        pass.set_pipeline(&phase.pipeline);
         for (t, bg) in per_tile.iter().enumerate() {
             pass.set_bind_group(0, bg, &[]);
             pass.dispatch_workgroups_indirect(&self.args, 12 * (p as u64 * u64::from(self.n_tiles) + t as u64));
