@@ -61,7 +61,17 @@ const ONE: u32 = 256u;
 // A uniform buffer (at most 255 levels, engine/src/pyramid.rs pads it): on
 // llvmpipe a uniform read is a gather, a storage read a per-lane loop.
 @group(0) @binding(3) var<uniform> table: array<Level, 255>;
+// TAPS BEGIN
+// The resize taps. engine/src/pyramid.rs replaces this block with a uniform
+// array on CPU adapters when the taps fit 64 KiB (TAP_WORDS): a storage read
+// at a per-invocation address is a per-lane loop on llvmpipe, a uniform one
+// a gather.
 @group(0) @binding(4) var<storage, read> taps: array<u32>;
+
+fn tap(i: u32) -> u32 {
+    return taps[i];
+}
+// TAPS END
 @group(0) @binding(5) var<storage, read_write> levels: array<u32>;
 
 const WG: u32 = 256u;
@@ -147,8 +157,8 @@ fn resize(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         if (p < n) {
             let x = p % lv.width;
             let y = p / lv.width;
-            let xt = taps[lv.tap_off + x];
-            let yt = taps[lv.tap_off + lv.width + y];
+            let xt = tap(lv.tap_off + x);
+            let yt = tap(lv.tap_off + lv.width + y);
             word |= resize_pixel(xt, yt) << (8u * k);
         }
     }

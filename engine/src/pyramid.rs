@@ -108,6 +108,23 @@ fn input(reason: String) -> GpuError {
 /// Most levels a pyramid has (the shaders' uniform level table).
 pub const MAX_LEVELS: usize = 255;
 
+/// Resize taps a uniform buffer holds (64 KiB): the pyramid of a 1280x720
+/// frame needs about 12000.
+pub const TAP_WORDS: usize = 16384;
+
+/// `pyramid.wgsl` with its TAPS block reading a uniform array.
+pub fn uniform_taps_source(src: &str) -> Result<String, GpuError> {
+    let bad = || GpuError::Shader { label: "pyramid.wgsl".into(), message: "TAPS markers missing".into() };
+    let begin = src.find("// TAPS BEGIN").ok_or_else(bad)?;
+    let end = src.find("// TAPS END").ok_or_else(bad)?;
+    Ok(format!(
+        "{}@group(0) @binding(4) var<uniform> taps: array<vec4<u32>, {}>;\n\nfn tap(i: u32) -> u32 {{\n    return taps[i >> 2u][i & 3u];\n}}\n{}",
+        &src[..begin],
+        TAP_WORDS / 4,
+        &src[end..]
+    ))
+}
+
 fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -> Result<Layout, GpuError> {
     if levels.len() > MAX_LEVELS {
         return Err(input(format!("{} levels, at most {MAX_LEVELS}", levels.len())));
@@ -287,7 +304,11 @@ impl Pyramid {
         if end * 4 > target.buffer.size() {
             return Err(input(format!("integral buffer of {} bytes, the levels need {}", target.buffer.size(), end * 4)));
         }
-        let pm = gpu.shader("pyramid.wgsl", crate::shaders::source("pyramid.wgsl")?)?;
+        // The taps in a uniform buffer where that is faster and they fit.
+        let uniform_taps = gpu.report().is_software() && layout.taps.len() <= TAP_WORDS;
+        let src = crate::shaders::source("pyramid.wgsl")?;
+        let src = if uniform_taps { uniform_taps_source(src)? } else { src.to_owned() };
+        let pm = gpu.shader("pyramid.wgsl", &src)?;
         let im = gpu.shader("integral.wgsl", crate::shaders::source("integral.wgsl")?)?;
         let pipelines = Pipelines {
             gray: gpu.compute_pipeline("pyramid", &pm, "to_gray")?,
@@ -308,10 +329,13 @@ impl Pyramid {
         table_words.resize(MAX_LEVELS, bytemuck::Zeroable::zeroed());
         let table = init("pyramid levels table", bytemuck::cast_slice(&table_words), wgpu::BufferUsages::UNIFORM);
         let mut taps = layout.taps.clone();
-        if taps.is_empty() {
+        if uniform_taps {
+            taps.resize(TAP_WORDS, 0);
+        } else if taps.is_empty() {
             taps.push(0);
         }
-        let taps_buf = init("pyramid taps", bytemuck::cast_slice(&taps), wgpu::BufferUsages::STORAGE);
+        let usage = if uniform_taps { wgpu::BufferUsages::UNIFORM } else { wgpu::BufferUsages::STORAGE };
+        let taps_buf = init("pyramid taps", bytemuck::cast_slice(&taps), usage);
         let n_levels = layout.table.len() as u32;
         let pyr_params = init(
             "pyramid params",
