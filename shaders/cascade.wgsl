@@ -111,6 +111,7 @@ const H_LEAVES: u32 = 11u;
 const H_FEATS: u32 = 12u;
 const H_SUBSETS: u32 = 13u;
 const H_STAGE_BASE: u32 = 14u; // the first stage these words hold
+const H_STUMPS: u32 = 15u;     // COMPACT: the stump records, 11 words a tree
 
 const WG: u32 = 64u;
 
@@ -122,6 +123,7 @@ const WG: u32 = 64u;
 const LBP: bool = false;     // an LBP cascade (else Haar)
 const TILTED: bool = true;   // a Haar cascade with tilted features
 const STUMPS: bool = false;  // every tree a single node
+const COMPACT: bool = false; // Haar stumps as compact records (H_STUMPS)
 // CASCADE SHAPE END
 
 // INTEGRAL SPACE BEGIN
@@ -301,6 +303,22 @@ fn lbp_cell(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) ->
 // Feature values and stage evaluation, reading the cascade's words with
 // cw(). engine/src/cascade/gpu.rs copies this block once for each of a
 // tiled phase's uniform buffers (cw -> cw_J, each function name -> name_J).
+// A compact rect (x | y << 7 | w << 14 | h << 21 | tilted << 28) times
+// its weight.
+fn compact_rect(l: Layer, base: i32, stride: i32, packed: u32, wt: f32) -> f32 {
+    let x = i32(packed & 0x7fu);
+    let y = i32((packed >> 7u) & 0x7fu);
+    let w = i32((packed >> 14u) & 0x7fu);
+    let h = i32((packed >> 21u) & 0x7fu);
+    var s: u32;
+    if TILTED {
+        s = any_sum(l, base, stride, x, y, w, h, (packed >> 28u) != 0u);
+    } else {
+        s = rect_sum(l, base, stride, x, y, w, h);
+    }
+    return wt * f32(bitcast<i32>(s));
+}
+
 // Rect r of Haar feature record f: its weight times its sum.
 fn haar_rect(l: Layer, base: i32, stride: i32, f: u32, r: u32) -> f32 {
     let wt = bitcast<f32>(cw(f + 12u + r));
@@ -371,7 +389,19 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
         let first = cw(st);
         let ntrees = cw(st + 1u);
         var sum = vec2<u32>(0u, 0u);
-        for (var t = first; t < first + ntrees; t++) {
+        if COMPACT {
+            // gpu.rs `compact_stumps`: threshold, weights, rects, leaves.
+            let sp0 = cw(H_STUMPS);
+            for (var t = first; t < first + ntrees; t++) {
+                let r = sp0 + t * 11u;
+                var v = 0.0 + compact_rect(l, base, stride, cw(r + 4u), bitcast<f32>(cw(r + 1u)));
+                v = v + compact_rect(l, base, stride, cw(r + 5u), bitcast<f32>(cw(r + 2u)));
+                v = v + compact_rect(l, base, stride, cw(r + 6u), bitcast<f32>(cw(r + 3u)));
+                let go_left = v * vnf < bitcast<f32>(cw(r));
+                sum = add64(sum, select(vec2<u32>(cw(r + 9u), cw(r + 10u)), vec2<u32>(cw(r + 7u), cw(r + 8u)), go_left));
+            }
+        }
+        for (var t = first; t < first + select(ntrees, 0u, COMPACT); t++) {
             let first_node = cw(tr0 + t * 2u);
             let first_leaf = cw(tr0 + t * 2u + 1u);
             var idx = node_step(l, base, stride, vnf, nd0 + first_node * 4u);

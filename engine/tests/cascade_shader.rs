@@ -5,7 +5,7 @@
 //! with everything the window reads inside its tile.
 
 use marionette_engine::cascade::Cascade;
-use marionette_engine::cascade::gpu::{UNIFORM_WORDS, shader_source, stage_words, uniform_stage_groups};
+use marionette_engine::cascade::gpu::{UNIFORM_WORDS, compact_stumps, shader_source, stage_words, uniform_stage_groups};
 use marionette_engine::cascade::tiles::{BAKED_STUMPS, TILE, baked_stage_fns, tile_layout, tile_phases, tiled_source, tiles_fit};
 use marionette_engine::cascade::{DetectParams, scale_levels};
 
@@ -71,6 +71,16 @@ fn every_specialised_cascade_shader_validates() {
     }
     assert!(files.len() >= 5, "opencv-data's cascades ({})", files.len());
     assert!(fitting >= 5, "cascades that fit a tile: {fitting} of {}", files.len());
+    // The GPU parity tests (cascade_opencv.rs) run the compact records with
+    // and without tilted features, and the general sections.
+    let at = |name: &str| files.iter().find(|p| p.ends_with(name)).map(|p| Cascade::from_file(p).unwrap());
+    if let (Some(d), Some(s), Some(a)) =
+        (at("haarcascade_frontalface_default.xml"), at("haarcascade_smile.xml"), at("haarcascade_frontalface_alt2.xml"))
+    {
+        assert!(compact_stumps(&d) && !d.has_tilted);
+        assert!(compact_stumps(&s) && s.has_tilted);
+        assert!(!compact_stumps(&a));
+    }
 }
 
 /// Every grid window of every layer lies in exactly one tile, its lists'

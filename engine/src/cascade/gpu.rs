@@ -114,6 +114,27 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
         let t = c.stage_threshold_fixed(from + si);
         w.extend([s.first_tree - t0 as u32, s.ntrees, t as u32, (t >> 32) as u32]);
     }
+    if compact_stumps(c) {
+        // One record of COMPACT_WORDS a tree (see `compact_stumps`) in
+        // place of the tree, node, leaf and feature sections.
+        w[15] = w.len() as u32;
+        for t in trees {
+            // A loaded cascade's indices are valid (the parser checks them).
+            let Some(n) = c.nodes.get(t.first_node as usize) else { continue };
+            let Some(f) = c.haar.get(n.feature as usize) else { continue };
+            let leaf = |idx: i32| to_fixed(c.leaves.get((t.first_leaf as i32 - idx) as usize).copied().unwrap_or(0.0));
+            w.push(n.threshold.to_bits());
+            w.extend(f.weights.iter().map(|v| v.to_bits()));
+            for r in &f.rects {
+                let p = |v: i32| (v as u32) & 0x7f;
+                w.push(p(r[0]) | p(r[1]) << 7 | p(r[2]) << 14 | p(r[3]) << 21 | u32::from(f.tilted) << 28);
+            }
+            for v in [leaf(n.left), leaf(n.right)] {
+                w.extend([v as u32, (v >> 32) as u32]);
+            }
+        }
+        return w;
+    }
     w[9] = w.len() as u32;
     for t in trees {
         w.extend([t.first_node - n0 as u32, t.first_leaf - l0 as u32]);
@@ -169,13 +190,30 @@ pub fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
     replace_block(src, "CASCADE SHAPE", &shape_consts(cascade))
 }
 
+/// Words of one stump record of a compact cascade ([`compact_stumps`]).
+pub const COMPACT_WORDS: usize = 11;
+
+/// True when the stages of `c` go to the shader as compact stump records:
+/// a Haar cascade of stumps whose rect numbers all fit 7 bits. A record is
+/// the threshold, the three weights, the three rects (x | y << 7 | w << 14
+/// | h << 21 | tilted << 28) and the left and right leaves in fixed point:
+/// 11 words where the general sections take 26, and llvmpipe reads each
+/// word of the stage loop with an 8-lane gather.
+pub fn compact_stumps(c: &Cascade) -> bool {
+    c.kind == FeatureKind::Haar
+        && c.is_stump_based()
+        && c.nodes.iter().all(|n| n.left <= 0 && n.right <= 0)
+        && c.haar.iter().all(|f| f.rects.iter().flatten().all(|&v| (0..128).contains(&v)))
+}
+
 /// The `CASCADE SHAPE` constants of `cascade.wgsl` for `cascade`.
 pub fn shape_consts(c: &Cascade) -> String {
     format!(
-        "const LBP: bool = {};\nconst TILTED: bool = {};\nconst STUMPS: bool = {};\n",
+        "const LBP: bool = {};\nconst TILTED: bool = {};\nconst STUMPS: bool = {};\nconst COMPACT: bool = {};\n",
         c.kind == FeatureKind::Lbp,
         c.kind == FeatureKind::Haar && c.has_tilted,
-        c.is_stump_based()
+        c.is_stump_based(),
+        compact_stumps(c)
     )
 }
 

@@ -266,7 +266,7 @@ pub fn tiled_source(
             PHASE_BINDING + j as u32
         );
         let mut copy = block.replace("cw(", &format!("cw_{j}("));
-        for f in ["haar_rect", "haar_value", "lbp_code", "node_step", "eval_stages"] {
+        for f in ["compact_rect", "haar_rect", "haar_value", "lbp_code", "node_step", "eval_stages"] {
             copy = copy.replace(&format!("{f}("), &format!("{f}_{j}("));
         }
         copies.push_str(&copy);
