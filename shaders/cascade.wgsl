@@ -154,11 +154,6 @@ fn ii_sum_or_tilt(l: Layer, tilted: bool, p: u32) -> u32 {
 const TILE: u32 = 128u;
 const TILE_WORDS: u32 = 16384u;
 
-// Integral tables.
-const T_SUM: u32 = 0u;
-const T_SQ: u32 = 1u;
-const T_TILT: u32 = 2u;
-
 @group(0) @binding(0) var<uniform> params: Params;
 @group(0) @binding(1) var<storage, read> ii: array<u32>;
 @group(0) @binding(2) var<uniform> layers: Layers;
@@ -638,7 +633,8 @@ struct TileCounts {
 @group(0) @binding(15) var<storage, read> tile_table: array<TileInfo>;
 @group(0) @binding(16) var<storage, read_write> tiles_out: array<vec4<u32>>;
 
-// Copies every tile's tables out of `ii`, four words an invocation:
+// Copies every tile's tables (the sum, and the tilted sum for tilted
+// features) out of `ii`, four words an invocation:
 // workgroup (x, y, z) = (quads, tile - params.tile_base, table). Words
 // outside the layer are 0 (no window reads them).
 @compute @workgroup_size(64)
@@ -648,7 +644,8 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     let q = wid.x * 64u + li;
     let gx = info.tx0 + (q % (TILE / 4u)) * 4u;
     let gy = info.ty0 + q / (TILE / 4u);
-    let ofs = select(select(l.sum_ofs, l.sq_ofs, wid.z == T_SQ), l.tilt_ofs, wid.z == T_TILT);
+    // Table 0 is the sum, table 1 (cascades with tilted features) the tilted sum.
+    let ofs = select(l.sum_ofs, l.tilt_ofs, wid.z == 1u);
     let row = ofs + min(gy, l.ii_rows - 1u) * l.stride;
     var v = vec4<u32>(0u);
     for (var k = 0u; k < 4u; k++) {

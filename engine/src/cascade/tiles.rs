@@ -120,19 +120,19 @@ pub fn phase_budget(gpu: &Gpu) -> usize {
 }
 
 const TILED_READS: &str = "\
-// IntegralSpace::Tiles (engine/src/cascade/tiles.rs): one tile's tables,
-// word (y - ty0) * TILE + (x - tx0).
+// IntegralSpace::Tiles (engine/src/cascade/tiles.rs): one tile's sum and
+// tilted sum, word p = (y - ty0) * TILE + (x - tx0).
 @group(0) @binding(10) var<uniform> tile_sum: array<vec4<u32>, 4096>;
-@group(0) @binding(11) var<uniform> tile_sq: array<vec4<u32>, 4096>;
 @group(0) @binding(12) var<uniform> tile_tilt: array<vec4<u32>, 4096>;
 
-// Word p of the sum and of the squared sum.
 fn ii_sum(l: Layer, p: u32) -> u32 {
     return tile_sum[p >> 2u][p & 3u];
 }
 
+// The squared sum is read by the variance test only (4 words a window, in
+// the first pass): from `ii` itself rather than copied into tiles.
 fn ii_sq(l: Layer, p: u32) -> u32 {
-    return tile_sq[p >> 2u][p & 3u];
+    return ii[l.sq_ofs + (params.ty0 + p / TILE) * l.stride + params.tx0 + p % TILE];
 }
 
 // The sum or the tilted table's word p.
@@ -364,7 +364,7 @@ enum Slot {
 use Slot::{Read, ReadWrite, Uniform};
 
 const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
-const FIRST: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (11, Uniform), (12, Uniform)];
+const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
 const SKIN: (u32, Slot) = (9, Read);
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
 const PREPARE: &[(u32, Slot)] = &[(0, Uniform), (8, ReadWrite), (14, ReadWrite), (15, Read)];
@@ -500,12 +500,13 @@ impl TiledPlan {
         let limits = dev.limits();
         let n_tiles = inp.tiles.len() as u32;
         let haar = inp.cascade.kind == FeatureKind::Haar;
-        let n_tables = 1 + u32::from(haar) + u32::from(haar && inp.cascade.has_tilted);
+        // A tile holds the sum and (tilted features) the tilted sum.
+        let tilted = haar && inp.cascade.has_tilted;
+        let n_tables = 1 + u32::from(tilted);
         let table_of = |b: u32| -> Option<u32> {
             match b {
                 0 => Some(0),
-                1 if haar => Some(1),
-                2 if haar && inp.cascade.has_tilted => Some(2),
+                2 if tilted => Some(1),
                 _ => None,
             }
         };
@@ -633,8 +634,8 @@ impl TiledPlan {
                     entry(2, inp.layers),
                     entry(3, words0),
                     entry(4, inp.flags),
+                    entry(1, inp.ii),
                     tile_slice(10, t, 0),
-                    tile_slice(11, t, 1),
                     tile_slice(12, t, 2),
                 ];
                 if let Some(s) = skin {
