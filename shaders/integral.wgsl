@@ -27,7 +27,7 @@ struct Level {
     step: u32,
     sq_off: u32,
     tilt_off: u32,
-    pad0: u32,
+    ytap_off: u32,
 }
 
 struct Params {

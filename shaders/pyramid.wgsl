@@ -17,7 +17,8 @@ struct Level {
     // First word of the level's (w + 1) x (h + 1) sum table in the integral
     // buffer (sq_off and tilt_off below: its squared and tilted tables).
     sum_off: u32,
-    // First tap of the level in `taps`: `width` x taps, then `height` y taps.
+    // First of the level's `width` x taps in `taps` (its `height` y taps:
+    // ytap_off in `ytaps`).
     tap_off: u32,
     // First global row / column / diagonal of the level in the integral passes.
     row_start: u32,
@@ -30,7 +31,7 @@ struct Level {
     step: u32,
     sq_off: u32,
     tilt_off: u32,
-    pad0: u32,
+    ytap_off: u32,
 }
 
 struct Params {
@@ -62,14 +63,19 @@ const ONE: u32 = 256u;
 // llvmpipe a uniform read is a gather, a storage read a per-lane loop.
 @group(0) @binding(3) var<uniform> table: array<Level, 255>;
 // TAPS BEGIN
-// The resize taps. engine/src/pyramid.rs replaces this block with a uniform
-// array on CPU adapters when the taps fit 64 KiB (TAP_WORDS): a storage read
+// The resize taps. engine/src/pyramid.rs replaces this block with uniform
+// arrays on CPU adapters when the taps fit 64 KiB (TAP_WORDS): a storage read
 // at a per-invocation address is a per-lane loop on llvmpipe, a uniform one
 // a gather.
 @group(0) @binding(4) var<storage, read> taps: array<u32>;
+@group(0) @binding(6) var<storage, read> ytaps: array<u32>;
 
-fn tap(i: u32) -> u32 {
+fn xtap(i: u32) -> u32 {
     return taps[i];
+}
+
+fn ytap(i: u32) -> u32 {
+    return ytaps[i];
 }
 // TAPS END
 @group(0) @binding(5) var<storage, read_write> levels: array<u32>;
@@ -157,8 +163,8 @@ fn resize(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         if (p < n) {
             let x = p % lv.width;
             let y = p / lv.width;
-            let xt = tap(lv.tap_off + x);
-            let yt = tap(lv.tap_off + lv.width + y);
+            let xt = xtap(lv.tap_off + x);
+            let yt = ytap(lv.ytap_off + y);
             word |= resize_pixel(xt, yt) << (8u * k);
         }
     }

@@ -34,8 +34,7 @@ pub struct LevelGpu {
     pub img_word_end: u32,
     /// First word of the level's sum table in the integral buffer.
     pub sum_off: u32,
-    /// First entry of the level in the resize tap table (`width` x taps,
-    /// then `height` y taps).
+    /// First entry of the level's `width` x taps in the x tap table.
     pub tap_off: u32,
     /// First global row / column / diagonal of the level in the integral passes.
     pub row_start: u32,
@@ -49,7 +48,8 @@ pub struct LevelGpu {
     /// First words of the level's squared and tilted tables.
     pub sq_off: u32,
     pub tilt_off: u32,
-    pub pad: u32,
+    /// First entry of the level's `height` y taps in the y tap table.
+    pub ytap_off: u32,
 }
 
 /// Where one level's three tables start in the integral buffer (words).
@@ -94,7 +94,9 @@ pub struct IntegralTarget {
 #[derive(Debug, Clone)]
 struct Layout {
     table: Vec<LevelGpu>,
+    /// Resize taps: x taps of every level, then (another table) y taps.
     taps: Vec<u32>,
+    ytaps: Vec<u32>,
     level_words: u32,
     rows: u32,
     cols: u32,
@@ -108,20 +110,22 @@ fn input(reason: String) -> GpuError {
 /// Most levels a pyramid has (the shaders' uniform level table).
 pub const MAX_LEVELS: usize = 255;
 
-/// Resize taps a uniform buffer holds (64 KiB): the pyramid of a 1280x720
-/// frame needs about 12000.
+/// Resize taps a uniform buffer holds (64 KiB): the x taps of a 1280x720
+/// frame's pyramid are about 14000, its y taps 8000.
 pub const TAP_WORDS: usize = 16384;
 
-/// `pyramid.wgsl` with its TAPS block reading a uniform array.
+/// `pyramid.wgsl` with its TAPS block reading uniform arrays.
 pub fn uniform_taps_source(src: &str) -> Result<String, GpuError> {
     let bad = || GpuError::Shader { label: "pyramid.wgsl".into(), message: "TAPS markers missing".into() };
     let begin = src.find("// TAPS BEGIN").ok_or_else(bad)?;
     let end = src.find("// TAPS END").ok_or_else(bad)?;
     Ok(format!(
-        "{}@group(0) @binding(4) var<uniform> taps: array<vec4<u32>, {}>;\n\nfn tap(i: u32) -> u32 {{\n    return taps[i >> 2u][i & 3u];\n}}\n{}",
+        "{}@group(0) @binding(4) var<uniform> taps: array<vec4<u32>, {n}>;\n@group(0) @binding(6) var<uniform> ytaps: array<vec4<u32>, {n}>;\n\n\
+         fn xtap(i: u32) -> u32 {{\n    return taps[i >> 2u][i & 3u];\n}}\n\n\
+         fn ytap(i: u32) -> u32 {{\n    return ytaps[i >> 2u][i & 3u];\n}}\n{}",
         &src[..begin],
-        TAP_WORDS / 4,
-        &src[end..]
+        &src[end..],
+        n = TAP_WORDS / 4
     ))
 }
 
@@ -133,7 +137,7 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
         return Err(input(format!("{} table offsets for {} levels", offsets.len(), levels.len())));
     }
     let (mut img, mut rows, mut cols, mut diags) = (0u64, 0u64, 0u64, 0u64);
-    let mut taps = Vec::new();
+    let (mut taps, mut ytaps) = (Vec::new(), Vec::new());
     let mut table = Vec::with_capacity(levels.len());
     for (l, o) in levels.iter().zip(offsets) {
         if l.width == 0 || l.height == 0 || l.width > 0xffff || l.height > 0xffff {
@@ -157,17 +161,17 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
             step: l.step,
             sq_off: o.sqsum,
             tilt_off: o.tilted,
-            pad: 0,
+            ytap_off: u(ytaps.len() as u64)?,
         });
         taps.extend(axis_table(width, l.width).into_iter().map(cpu::Tap::pack));
-        taps.extend(axis_table(height, l.height).into_iter().map(cpu::Tap::pack));
+        ytaps.extend(axis_table(height, l.height).into_iter().map(cpu::Tap::pack));
         img += words;
         rows += u64::from(l.height) + 1;
         cols += u64::from(l.width) + 1;
         diags += u64::from(l.width) + u64::from(l.height) + 1;
     }
     let u = |v: u64| u32::try_from(v).map_err(|_| input(format!("frame {width}x{height}: pyramid too large")));
-    Ok(Layout { table, taps, level_words: u(img)?, rows: u(rows)?, cols: u(cols)?, diags: u(diags)? })
+    Ok(Layout { table, taps, ytaps, level_words: u(img)?, rows: u(rows)?, cols: u(cols)?, diags: u(diags)? })
 }
 
 /// `(x, y)` workgroup counts for `n` invocations of `wg` each, x at most 65535.
@@ -305,7 +309,7 @@ impl Pyramid {
             return Err(input(format!("integral buffer of {} bytes, the levels need {}", target.buffer.size(), end * 4)));
         }
         // The taps in a uniform buffer where that is faster and they fit.
-        let uniform_taps = gpu.report().is_software() && layout.taps.len() <= TAP_WORDS;
+        let uniform_taps = gpu.report().is_software() && layout.taps.len().max(layout.ytaps.len()) <= TAP_WORDS;
         let src = crate::shaders::source("pyramid.wgsl")?;
         let src = if uniform_taps { uniform_taps_source(src)? } else { src.to_owned() };
         let pm = gpu.shader("pyramid.wgsl", &src)?;
@@ -328,14 +332,18 @@ impl Pyramid {
         let mut table_words = layout.table.clone();
         table_words.resize(MAX_LEVELS, bytemuck::Zeroable::zeroed());
         let table = init("pyramid levels table", bytemuck::cast_slice(&table_words), wgpu::BufferUsages::UNIFORM);
-        let mut taps = layout.taps.clone();
-        if uniform_taps {
-            taps.resize(TAP_WORDS, 0);
-        } else if taps.is_empty() {
-            taps.push(0);
-        }
         let usage = if uniform_taps { wgpu::BufferUsages::UNIFORM } else { wgpu::BufferUsages::STORAGE };
-        let taps_buf = init("pyramid taps", bytemuck::cast_slice(&taps), usage);
+        let tap_table = |label: &str, t: &[u32]| {
+            let mut t = t.to_vec();
+            if uniform_taps {
+                t.resize(TAP_WORDS, 0);
+            } else if t.is_empty() {
+                t.push(0);
+            }
+            init(label, bytemuck::cast_slice(&t), usage)
+        };
+        let taps_buf = tap_table("pyramid x taps", &layout.taps);
+        let ytaps_buf = tap_table("pyramid y taps", &layout.ytaps);
         let n_levels = layout.table.len() as u32;
         let pyr_params = init(
             "pyramid params",
@@ -353,7 +361,7 @@ impl Pyramid {
                 gpu,
                 "pyramid resize",
                 &pipelines.resize,
-                &[(0, &pyr_params), (2, &gray), (3, &table), (4, &taps_buf), (5, &images)],
+                &[(0, &pyr_params), (2, &gray), (3, &table), (4, &taps_buf), (5, &images), (6, &ytaps_buf)],
             );
             let rows_bg =
                 bind(gpu, "integral rows", &pipelines.rows, &[(0, &int_params), (1, &table), (2, &images), (3, ii)]);
