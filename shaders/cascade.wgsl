@@ -551,6 +551,22 @@ fn append(k: u32, x: u32, y: u32, vnf_bits: u32) {
     }
 }
 
+// Grid row r of all layers: its layer, row in the layer, y and first window.
+struct ScanRow {
+    k: u32,
+    l: Layer,
+    row: u32,
+    y: u32,
+    start: u32,
+}
+
+fn scan_row(r: u32) -> ScanRow {
+    let k = find_layer(r, true);
+    let l = layers.layer[k];
+    let row = r - l.first_row;
+    return ScanRow(k, l, row, row * l.ystep, l.first_window + row * l.cols);
+}
+
 // Pass 2: one thread per grid row replays OpenCV's scan order: the window
 // after one that failed stage 0 is skipped. Survivors of stage 0 that the
 // scan visits are appended.
@@ -558,16 +574,13 @@ fn append(k: u32, x: u32, y: u32, vnf_bits: u32) {
 fn scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let r = gid.y * nwg.x * WG + gid.x;
     if r >= layers.total_rows { return; }
-    let k = find_layer(r, true);
-    let l = layers.layer[k];
-    let row = r - l.first_row;
-    let y = row * l.ystep;
-    let start = l.first_window + row * l.cols;
+    let sr = scan_row(r);
+    let l = sr.l;
     var visited = true;
     for (var c = 0u; c < l.cols; c++) {
-        let f = flags[start + c];
+        let f = flags[sr.start + c];
         if visited && f >= 2u {
-            append(k, c * l.ystep, y, f);
+            append(sr.k, c * l.ystep, sr.y, f);
         }
         visited = !(visited && f == 1u);
     }
@@ -697,22 +710,19 @@ fn tile_first_skin(@builtin(global_invocation_id) gid: vec3<u32>) {
 fn tile_scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let r = gid.y * nwg.x * WG + gid.x;
     if r >= layers.total_rows { return; }
-    let k = find_layer(r, true);
-    let l = layers.layer[k];
-    let row = r - l.first_row;
-    let y = row * l.ystep;
-    let start = l.first_window + row * l.cols;
+    let sr = scan_row(r);
+    let l = sr.l;
     let gc = l.tile_g & 0xffffu;
-    let trow = l.tile_first + (row / (l.tile_g >> 16u)) * l.tiles_x;
+    let trow = l.tile_first + (sr.row / (l.tile_g >> 16u)) * l.tiles_x;
     var visited = true;
     for (var c = 0u; c < l.cols; c++) {
-        let f = flags[start + c];
+        let f = flags[sr.start + c];
         if visited && f >= 2u {
             let t = trow + c / gc;
             let at = atomicAdd(&tile_counts.n[t], 1u);
             let info = tile_table[t];
             if at < info.cap {
-                list_out.item[info.list_base + at] = vec2<u32>(k | ((c * l.ystep) << 8u) | (y << 20u), f);
+                list_out.item[info.list_base + at] = vec2<u32>(sr.k | ((c * l.ystep) << 8u) | (sr.y << 20u), f);
             }
         }
         visited = !(visited && f == 1u);
