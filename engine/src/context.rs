@@ -10,8 +10,14 @@ use std::sync::{Arc, Mutex};
 
 use crate::error::GpuError;
 
+/// The largest buffer (and storage binding) the device asks for when the
+/// adapter offers more than [`required_limits`].
+pub const BUFFER_CEILING: u64 = 1 << 30;
+
 /// Limits every kernel of the engine relies on. A device that cannot give
 /// these is refused with [`GpuError::Limits`] rather than failing later.
+/// This is the floor: the device asks for more buffer size where the
+/// adapter has it, up to [`BUFFER_CEILING`].
 pub fn required_limits() -> wgpu::Limits {
     wgpu::Limits {
         // A 1920x1080 RGB frame packed in u32 words, and its integral images
@@ -135,6 +141,15 @@ impl Gpu {
         if !short.is_empty() {
             return Err(GpuError::Limits { adapter: adapter.get_info().name, short });
         }
+        // Above the floor, take what the adapter offers for buffer sizes (up
+        // to 1 GiB): a 1920x1080 frame's integral pyramid needs about 91 MiB.
+        let need = wgpu::Limits {
+            max_storage_buffer_binding_size: need
+                .max_storage_buffer_binding_size
+                .max(have.max_storage_buffer_binding_size.min(BUFFER_CEILING)),
+            max_buffer_size: need.max_buffer_size.max(have.max_buffer_size.min(BUFFER_CEILING)),
+            ..need
+        };
         let mut features = wgpu::Features::empty();
         if adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
             features |= wgpu::Features::TIMESTAMP_QUERY;

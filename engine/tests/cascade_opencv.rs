@@ -235,3 +235,29 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         assert_eq!(sorted(gpu_raw), sorted(cpu_raw), "{name}");
     }
 }
+
+/// A 1920x1080 frame: its integral pyramid (about 91 MiB) needs more than
+/// the limits' floor, which the device raises where the adapter allows;
+/// the GPU gives the CPU twin's raw candidates there too.
+#[test]
+fn a_1080p_frame_on_the_gpu_equals_the_cpu_twin() {
+    let Some(dir) = shared_dir() else { return };
+    let Some(gpu) = test_gpu() else { return };
+    let Some(path) = cascade_path("haarcascade_frontalface_default.xml") else { return };
+    let c = Cascade::from_file(&path).unwrap();
+    let rgb = image::open(dir.join("faces/images/grace_hopper.png")).unwrap().to_rgb8();
+    let rgb = image::imageops::resize(&rgb, 1920, 1080, image::imageops::FilterType::Triangle);
+    let (w, h) = rgb.dimensions();
+    let mut g = vec![0u8; (w * h) as usize];
+    marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
+    let p = params();
+    let levels = scale_levels(&c, w, h, &p).unwrap();
+    let words = marionette_engine::cascade::gpu::pack_layout(&c, &levels).1;
+    assert!(words * 4 > 64 << 20, "the pyramid is past the floor ({} MiB)", (words * 4) >> 20);
+    let mut gc = GpuCascade::new(gpu, &c).unwrap();
+    let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &p).unwrap();
+    let cpu_raw = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
+    eprintln!("1920x1080 ({:?}): gpu {} cpu {}", gc.space(), gpu_raw.len(), cpu_raw.len());
+    assert!(!cpu_raw.is_empty(), "candidates on the face");
+    assert_eq!(sorted(gpu_raw), sorted(cpu_raw));
+}

@@ -4,16 +4,19 @@
 //!
 //! On llvmpipe a storage read at a per-invocation address is a loop over the
 //! lanes (~5 ns an invocation) where a uniform read is a plain gather (~0.4
-//! ns), and nine tenths of the cascade's time is integral reads. A uniform
-//! binding holds 64 KiB, so each layer's tables are cut into tiles of
-//! [`TILE`] x [`TILE`] words that overlap by a window: every grid window
-//! whose origin lies in a tile's block reads only that tile. `tile_pack`
-//! copies the tiles out of the packed integral buffer; then every pass runs
-//! once per tile (its bind group binds the tile's slices) and each tile keeps
-//! its survivors in its own region of the lists, so that the next pass of
-//! a tile reads its own survivors only. The stage groups after stage 0 run
-//! in a few phases ([`tile_phases`]), each phase binding the uniform buffers
-//! of several groups at once. The arithmetic is the storage path's, so the
+//! ns), and in the storage path nine tenths of the cascade's time was
+//! integral reads. A uniform binding holds 64 KiB, so each layer's sum (and
+//! tilted sum) is cut into tiles of [`TILE`] x [`TILE`] words that overlap by
+//! a window: every grid window whose origin lies in a tile's block reads only
+//! that tile. `tile_pack` copies the tiles out of the packed integral
+//! buffer; then every pass runs once per tile (its bind group binds the
+//! tile's slices) and each tile keeps its survivors in its own region of the
+//! lists, so that the next pass of a tile reads its own survivors only. The
+//! stage groups after stage 0 run in a few phases ([`tile_phases`]), each
+//! phase binding the uniform buffers of several groups at once, and the
+//! leading stump stages are baked in as straight-line code
+//! ([`baked_stage_fns`]). The variance test reads its four squared-sum words
+//! from the storage buffer. The arithmetic is the storage path's, so the
 //! candidates are identical (tested against the CPU twin).
 //!
 //! The cost is one dispatch per tile and pass (about 20-40 us each on
@@ -145,7 +148,8 @@ fn ii_sum_or_tilt(l: Layer, tilted: bool, p: u32) -> u32 {
 /// ([`baked_stage_fns`]): stages 0-7 of the default cascade (323 stumps).
 /// llvmpipe compiles the pipelines in about a second at this size; 900
 /// stumps took 10 s, all 2913 of the default cascade 49 s, for 460 -> 380
-/// and 356 ms a 640x480 frame.
+/// and 356 ms a 640x480 frame (measured before the compact stump records,
+/// which took the unbaked stages' share down).
 pub const BAKED_STUMPS: usize = 330;
 
 /// The leading stages of `c` whose trees are all Haar stumps, while their
@@ -177,11 +181,10 @@ pub fn baked_stage_fns(c: &Cascade, max_stumps: usize) -> (String, usize) {
         }
         let mut body = String::new();
         for t in trees {
-            let (Some(n), leaf) = (c.nodes.get(t.first_node as usize), |idx: i32| c.leaf_fixed((t.first_leaf as i32 - idx) as usize))
-            else {
-                return (String::new(), 0);
-            };
+            // A loaded cascade's indices are valid (the parser checks them).
+            let Some(n) = c.nodes.get(t.first_node as usize) else { return (String::new(), 0) };
             let Some(f) = c.haar.get(n.feature as usize) else { return (String::new(), 0) };
+            let leaf = |idx: i32| c.leaf_fixed((t.first_leaf as i32 - idx) as usize);
             let _ = writeln!(body, "    {{\n        var v = 0.0;");
             for (r, w) in f.rects.iter().zip(f.weights) {
                 if w == 0.0 && std::ptr::eq(r, &f.rects[2]) {
