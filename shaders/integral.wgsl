@@ -51,11 +51,6 @@ struct Params {
 var<workgroup> part_s: array<u32, 256>;
 var<workgroup> part_q: array<u32, 256>;
 
-fn level_byte(lv: Level, i: u32) -> u32 {
-    let b = lv.img_word * 4u + i;
-    return (levels[b >> 2u] >> (8u * (b & 3u))) & 0xffu;
-}
-
 fn level_of_row(r: u32) -> u32 {
     var l = 0u;
     while (l + 1u < params.n_levels && r >= table[l + 1u].row_start) {
@@ -108,15 +103,28 @@ fn rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         }
         return;
     }
-    let src = (y - 1u) * w;
+    // The row's bytes four at a time from a funnel of two words: one read
+    // of `levels` per 4 pixels (each a per-lane loop on llvmpipe).
+    let b0 = lv.img_word * 4u + (y - 1u) * w;
+    let sh = (b0 & 3u) * 8u;
+    var k = b0 >> 2u;
+    var a0 = levels[k];
     var acc_s = 0u;
     var acc_q = 0u;
-    for (var x = 0u; x < w; x++) {
-        let v = level_byte(lv, src + x);
-        acc_s += v;
-        acc_q += v * v;
-        ii[so + x + 1u] = acc_s;
-        ii[qo + x + 1u] = acc_q;
+    for (var x = 0u; x < w; x += 4u) {
+        let a1 = levels[k + 1u];
+        let f = select((a0 >> sh) | (a1 << (32u - sh)), a0, sh == 0u);
+        for (var j = 0u; j < 4u; j++) {
+            if x + j < w {
+                let v = (f >> (8u * j)) & 0xffu;
+                acc_s += v;
+                acc_q += v * v;
+                ii[so + x + j + 1u] = acc_s;
+                ii[qo + x + j + 1u] = acc_q;
+            }
+        }
+        a0 = a1;
+        k += 1u;
     }
 }
 
