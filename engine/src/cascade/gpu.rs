@@ -19,7 +19,9 @@ use wgpu::util::DeviceExt;
 use super::cpu::LayerImages;
 use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
-use super::tiles::{IntegralSpace, TiledInputs, TiledPipes, TiledPlan, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit};
+use super::tiles::{
+    IntegralSpace, TileGate, TiledInputs, TiledPipes, TiledPlan, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
+};
 use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
 
@@ -380,8 +382,15 @@ pub struct GpuCascade {
 struct Gate {
     params: SkinGate,
     skin: Skin,
-    first_skin: wgpu::ComputePipeline,
+    pipes: GatePipes,
     mask: Option<SkinMask>,
+}
+
+/// The gate's passes: `first_skin` on the storage path, the tiled gate.
+#[derive(Debug)]
+enum GatePipes {
+    Storage(wgpu::ComputePipeline),
+    Tiles(TileGate),
 }
 
 /// The scan pass: OpenCV's scan order over the first pass's flags.
@@ -506,11 +515,13 @@ impl GpuCascade {
             (None, _) => None,
             (Some(params), Some(g)) => Some(Gate { params, mask: None, ..g }),
             (Some(params), None) => {
-                let first_skin = match self.space {
-                    IntegralSpace::Tiles => TiledPipes::first_skin(gpu, &self.module)?,
-                    IntegralSpace::Storage => gpu.compute_pipeline("cascade first_skin", &self.module, "first_skin")?,
+                let pipes = match self.space {
+                    IntegralSpace::Tiles => GatePipes::Tiles(TileGate::new(gpu, &self.module)?),
+                    IntegralSpace::Storage => {
+                        GatePipes::Storage(gpu.compute_pipeline("cascade first_skin", &self.module, "first_skin")?)
+                    }
                 };
-                Some(Gate { params, skin: Skin::new(gpu)?, first_skin, mask: None })
+                Some(Gate { params, skin: Skin::new(gpu)?, pipes, mask: None })
             }
         };
         Ok(())
@@ -617,7 +628,7 @@ impl GpuCascade {
                     )
                 })?;
                 let first_skin_bg = match self.gate.as_ref() {
-                    Some(Gate { first_skin, mask: Some(mask), .. }) => Some(gpu.scoped(|| {
+                    Some(Gate { pipes: GatePipes::Storage(first_skin), mask: Some(mask), .. }) => Some(gpu.scoped(|| {
                         bg(first_skin, &[(0, &p0), (1, &ii), (2, &layers), (3, &self.words[0]), (4, &flags), (9, mask.integral())])
                     })?),
                     _ => None,
@@ -662,10 +673,11 @@ impl GpuCascade {
                     lists: &lists,
                     counts: &counts,
                     capacity,
+                    total_windows: windows,
                     total_rows: rows,
                     skin_min,
                     gate: match self.gate.as_ref() {
-                        Some(Gate { first_skin, mask: Some(mask), .. }) => Some((first_skin, mask.integral())),
+                        Some(Gate { pipes: GatePipes::Tiles(g), mask: Some(mask), .. }) => Some((g, mask.integral())),
                         _ => None,
                     },
                 },
@@ -901,12 +913,16 @@ impl GpuCascade {
         if let Some(tp) = plan.tiled.as_ref() {
             enc.clear_buffer(&tp.tile_counts, 0, None);
         }
-        let gate = self.gate.as_ref().map(|g| &g.first_skin);
+        let (storage_gate, tiles_gate) = match self.gate.as_ref().map(|g| &g.pipes) {
+            Some(GatePipes::Storage(p)) => (Some(p), None),
+            Some(GatePipes::Tiles(g)) => (None, Some(g)),
+            None => (None, None),
+        };
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade"), timestamp_writes: None });
             match (plan.storage.as_ref(), self.storage.as_ref(), plan.tiled.as_ref(), self.tiled.as_ref()) {
                 (Some(sp), Some(pipes), _, _) => {
-                    match (gate, sp.first_skin_bg.as_ref()) {
+                    match (storage_gate, sp.first_skin_bg.as_ref()) {
                         (Some(g), Some(bg)) => record_first(&mut pass, g, bg, plan),
                         _ => record_first(&mut pass, &pipes.first, &sp.first_bg, plan),
                     }
@@ -915,7 +931,7 @@ impl GpuCascade {
                         record_group(&mut pass, pipes, sp, plan, g);
                     }
                 }
-                (_, _, Some(tp), Some(pipes)) => tp.record(&mut pass, pipes, gate),
+                (_, _, Some(tp), Some(pipes)) => tp.record(&mut pass, pipes, tiles_gate),
                 _ => return Err(GpuError::Input { kernel: "cascade", reason: "no passes for this plan".into() }.into()),
             }
         }

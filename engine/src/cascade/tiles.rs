@@ -368,7 +368,7 @@ use Slot::{Read, ReadWrite, Uniform};
 
 const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
-const SKIN: (u32, Slot) = (9, Read);
+const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite), (15, Read)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
 const PREPARE: &[(u32, Slot)] = &[(0, Uniform), (8, ReadWrite), (14, ReadWrite), (15, Read)];
 const PHASE: &[(u32, Slot)] =
@@ -438,11 +438,21 @@ impl TiledPipes {
         })
     }
 
-    /// The skin-gated first pass (`tile_first_skin`).
-    pub fn first_skin(gpu: &Gpu, module: &wgpu::ShaderModule) -> Result<wgpu::ComputePipeline, GpuError> {
-        let mut slots = FIRST.to_vec();
-        slots.push(SKIN);
-        pipeline(gpu, module, "tile_first_skin", &slots)
+}
+
+/// The skin gate of the tiled passes: `tile_gate` over every window, then
+/// `tile_first_listed` per tile on the windows that passed.
+#[derive(Debug)]
+pub(super) struct TileGate {
+    gate: wgpu::ComputePipeline,
+    listed: wgpu::ComputePipeline,
+}
+
+impl TileGate {
+    pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule) -> Result<Self, GpuError> {
+        let mut listed = FIRST.to_vec();
+        listed.extend([(5, Read), (14, ReadWrite)]);
+        Ok(Self { gate: pipeline(gpu, module, "tile_gate", GATE)?, listed: pipeline(gpu, module, "tile_first_listed", &listed)? })
     }
 }
 
@@ -451,22 +461,31 @@ impl TiledPipes {
 pub(super) struct TiledPlan {
     pub n_tiles: u32,
     n_tables: u32,
-    /// Survivor counters: (phases + 1) x tiles.
+    /// Survivor counters: (phases + 1) x tiles, then the gate's (tiles).
     pub tile_counts: wgpu::Buffer,
     args: wgpu::Buffer,
     /// (bind group, tiles) of each tile buffer's pack dispatch.
     pack_bgs: Vec<(wgpu::BindGroup, u32)>,
-    /// Workgroups of each tile's first pass, and its bind groups (plain and
-    /// skin-gated).
+    /// Workgroups of each tile's first pass, and its bind groups.
     first_groups: Vec<u32>,
     first_bgs: Vec<wgpu::BindGroup>,
-    first_skin_bgs: Vec<wgpu::BindGroup>,
+    /// The skin gate's bind groups, when gated.
+    gated: Option<GatedBinds>,
+    total_windows: u32,
     scan_bg: wgpu::BindGroup,
     /// Per phase: the prepare bind group, then each tile's.
     phase_bgs: Vec<(wgpu::BindGroup, Vec<wgpu::BindGroup>)>,
     total_rows: u32,
     /// The list the last phase writes the candidates to.
     pub final_list: usize,
+}
+
+/// The gate pass, its prepare pass, and each tile's listed first pass.
+#[derive(Debug)]
+struct GatedBinds {
+    gate: wgpu::BindGroup,
+    prepare: wgpu::BindGroup,
+    listed: Vec<wgpu::BindGroup>,
 }
 
 /// What [`TiledPlan::new`] binds from the plan.
@@ -480,10 +499,11 @@ pub(super) struct TiledInputs<'a> {
     pub lists: &'a [wgpu::Buffer; 2],
     pub counts: &'a wgpu::Buffer,
     pub capacity: u32,
+    pub total_windows: u32,
     pub total_rows: u32,
     pub skin_min: u32,
-    /// The gate's pipeline and skin integral, when gated.
-    pub gate: Option<(&'a wgpu::ComputePipeline, &'a wgpu::Buffer)>,
+    /// The gate's pipelines and skin integral, when gated.
+    pub gate: Option<(&'a TileGate, &'a wgpu::Buffer)>,
 }
 
 fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
@@ -548,13 +568,13 @@ impl TiledPlan {
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
         let tile_counts = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("cascade tile counts"),
-            size: u64::from((n_phases + 1) * n_tiles).max(4) * 4,
+            size: u64::from((n_phases + 2) * n_tiles).max(4) * 4,
             usage: storage | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
         let args = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("cascade tile indirect"),
-            size: u64::from(n_phases * n_tiles).max(1) * 12,
+            size: u64::from((n_phases + 1) * n_tiles).max(1) * 12,
             usage: storage | wgpu::BufferUsages::INDIRECT,
             mapped_at_creation: false,
         });
@@ -582,6 +602,14 @@ impl TiledPlan {
         let first_slot0 = slots.len();
         for (i, t) in inp.tiles.iter().enumerate() {
             slots.push(for_tile(t, Params { tile: i as u32, ..base }));
+        }
+        // The gate: its pass, its prepare pass, each tile's listed pass.
+        let gate_base = (n_phases + 1) * n_tiles;
+        let gate_slot0 = slots.len();
+        slots.push(Params { count_out: gate_base, ..base });
+        slots.push(Params { count_in: gate_base, args_slot: n_phases * n_tiles, ..base });
+        for (i, t) in inp.tiles.iter().enumerate() {
+            slots.push(for_tile(t, Params { tile: i as u32, count_in: gate_base + i as u32, ..base }));
         }
         let phase_slot0 = slots.len();
         for p in 0..n_phases {
@@ -630,10 +658,10 @@ impl TiledPlan {
                     (bg(&pipes.pack, &e), n)
                 })
                 .collect();
-            let first_for = |pipe: &wgpu::ComputePipeline, i: usize, skin: Option<&wgpu::Buffer>| {
+            let first_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize, listed: bool| {
                 let t = i as u32;
                 let mut e = vec![
-                    pslot(first_slot0 + i),
+                    pslot(slot),
                     entry(2, inp.layers),
                     entry(3, words0),
                     entry(4, inp.flags),
@@ -641,16 +669,32 @@ impl TiledPlan {
                     tile_slice(10, t, 0),
                     tile_slice(12, t, 2),
                 ];
-                if let Some(s) = skin {
-                    e.push(entry(9, s));
+                if listed {
+                    // The gate list (lists[1]: the phases overwrite it later).
+                    e.extend([entry(5, &inp.lists[1]), entry(14, &tile_counts)]);
                 }
                 bg(pipe, &e)
             };
-            let first_bgs = (0..inp.tiles.len()).map(|i| first_for(&pipes.first, i, None)).collect();
-            let first_skin_bgs = match inp.gate {
-                Some((pipe, skin)) => (0..inp.tiles.len()).map(|i| first_for(pipe, i, Some(skin))).collect(),
-                None => Vec::new(),
-            };
+            let first_bgs = (0..inp.tiles.len()).map(|i| first_for(&pipes.first, first_slot0 + i, i, false)).collect();
+            let gated = inp.gate.map(|(g, skin)| GatedBinds {
+                gate: bg(
+                    &g.gate,
+                    &[
+                        pslot(gate_slot0),
+                        entry(2, inp.layers),
+                        entry(4, inp.flags),
+                        entry(6, &inp.lists[1]),
+                        entry(9, skin),
+                        entry(14, &tile_counts),
+                        entry(15, &tile_table),
+                    ],
+                ),
+                prepare: bg(
+                    &pipes.prepare,
+                    &[pslot(gate_slot0 + 1), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)],
+                ),
+                listed: (0..inp.tiles.len()).map(|i| first_for(&g.listed, gate_slot0 + 2 + i, i, true)).collect(),
+            });
             let scan_bg = bg(
                 &pipes.scan,
                 &[entry(2, inp.layers), entry(4, inp.flags), entry(6, &inp.lists[0]), entry(14, &tile_counts), entry(15, &tile_table)],
@@ -693,7 +737,8 @@ impl TiledPlan {
                 pack_bgs,
                 first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
                 first_bgs,
-                first_skin_bgs,
+                gated,
+                total_windows: inp.total_windows,
                 scan_bg,
                 phase_bgs,
                 total_rows: inp.total_rows,
@@ -711,14 +756,28 @@ impl TiledPlan {
         }
     }
 
-    /// The first pass of every tile (`gate`: the skin-gated pipeline).
-    pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&wgpu::ComputePipeline>) {
-        let (pipe, bgs) = match gate {
-            Some(g) if !self.first_skin_bgs.is_empty() => (g, &self.first_skin_bgs),
-            _ => (&pipes.first, &self.first_bgs),
-        };
-        pass.set_pipeline(pipe);
-        for (bg, &groups) in bgs.iter().zip(&self.first_groups) {
+    /// The first pass of every tile; with `gate` (and a plan made for it),
+    /// the skin gate over all windows, then each tile's first pass on the
+    /// windows that passed.
+    pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&TileGate>) {
+        if let (Some(g), Some(b)) = (gate, self.gated.as_ref()) {
+            let (x, y) = super::gpu::dims(self.total_windows);
+            pass.set_pipeline(&g.gate);
+            pass.set_bind_group(0, &b.gate, &[]);
+            pass.dispatch_workgroups(x, y, 1);
+            pass.set_pipeline(&pipes.prepare);
+            pass.set_bind_group(0, &b.prepare, &[]);
+            pass.dispatch_workgroups(self.n_tiles.div_ceil(WG), 1, 1);
+            pass.set_pipeline(&g.listed);
+            let first_slot = pipes.phases.len() as u64 * u64::from(self.n_tiles);
+            for (t, bg) in b.listed.iter().enumerate() {
+                pass.set_bind_group(0, bg, &[]);
+                pass.dispatch_workgroups_indirect(&self.args, 12 * (first_slot + t as u64));
+            }
+            return;
+        }
+        pass.set_pipeline(&pipes.first);
+        for (bg, &groups) in self.first_bgs.iter().zip(&self.first_groups) {
             pass.set_bind_group(0, bg, &[]);
             pass.dispatch_workgroups(groups, 1, 1);
         }
@@ -746,7 +805,7 @@ impl TiledPlan {
     }
 
     /// Every tiled pass of a frame.
-    pub fn record(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&wgpu::ComputePipeline>) {
+    pub fn record(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&TileGate>) {
         self.record_pack(pass, pipes);
         self.record_first(pass, pipes, gate);
         self.record_scan(pass, pipes);
