@@ -111,7 +111,8 @@ const H_LEAVES: u32 = 11u;
 const H_FEATS: u32 = 12u;
 const H_SUBSETS: u32 = 13u;
 const H_STAGE_BASE: u32 = 14u; // the first stage these words hold
-const H_STUMPS: u32 = 15u;     // COMPACT: the stump records, 11 words a tree
+const H_STUMPS: u32 = 15u;     // COMPACT: the stump records, COMPACT_WORDS a tree
+const COMPACT_WORDS: u32 = 11u; // gpu.rs COMPACT_WORDS
 
 const WG: u32 = 64u;
 
@@ -388,7 +389,7 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
             // gpu.rs `compact_stumps`: threshold, weights, rects, leaves.
             let sp0 = cw(H_STUMPS);
             for (var t = first; t < first + ntrees; t++) {
-                let r = sp0 + t * 11u;
+                let r = sp0 + t * COMPACT_WORDS;
                 var v = 0.0 + compact_rect(l, base, stride, cw(r + 4u), bitcast<f32>(cw(r + 1u)));
                 v = v + compact_rect(l, base, stride, cw(r + 5u), bitcast<f32>(cw(r + 2u)));
                 v = v + compact_rect(l, base, stride, cw(r + 6u), bitcast<f32>(cw(r + 3u)));

@@ -5,7 +5,7 @@
 //! with everything the window reads inside its tile.
 
 use marionette_engine::cascade::Cascade;
-use marionette_engine::cascade::gpu::{UNIFORM_WORDS, compact_stumps, shader_source, stage_words, uniform_stage_groups};
+use marionette_engine::cascade::gpu::{COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, shader_source, stage_words, uniform_stage_groups};
 use marionette_engine::cascade::tiles::{BAKED_STUMPS, TILE, baked_stage_fns, tile_layout, tile_phases, tiled_source, tiles_fit};
 use marionette_engine::cascade::{DetectParams, scale_levels};
 
@@ -78,6 +78,9 @@ fn every_specialised_cascade_shader_validates() {
         (at("haarcascade_frontalface_default.xml"), at("haarcascade_smile.xml"), at("haarcascade_frontalface_alt2.xml"))
     {
         assert!(compact_stumps(&d) && !d.has_tilted);
+        // A compact group: the header, a record a stage, a record a stump.
+        let stumps = (d.stages[1].ntrees + d.stages[2].ntrees) as usize;
+        assert_eq!(stage_words(&d, 1, 3).len(), 16 + 2 * 4 + stumps * COMPACT_WORDS);
         assert!(compact_stumps(&s) && s.has_tilted);
         assert!(!compact_stumps(&a));
     }
