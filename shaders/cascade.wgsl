@@ -15,6 +15,8 @@
 //              and the bits of the window's normalisation factor
 //   counts   : atomic survivor counters, one per list
 //   args     : indirect dispatch arguments, 3 words per stage group
+//   tile_*   : the tiled passes (IntegralSpace::Tiles, CPU adapters; see
+//              the end of this file and engine/src/cascade/tiles.rs)
 //
 // Exactness: window sums are exact with wrapping u32 arithmetic; Haar feature
 // sums are exact in f32 (integer weights, sums < 2^24); the normalisation
@@ -50,7 +52,7 @@ struct Params {
     list_base: u32,
     tile_cap: u32,
     // tile_pack / tile_prepare: tiles in all, the first tile of this
-    // dispatch, integral tables a tile holds (sum[, sqsum][, tilted]).
+    // dispatch, integral tables a tile holds (the sum[, the tilted sum]).
     n_tiles: u32,
     tile_base: u32,
     n_tables: u32,
