@@ -562,7 +562,11 @@ impl GpuCascade {
         if ii_words * 4 > limit {
             return Err(GpuError::Input {
                 kernel: "cascade",
-                reason: format!("integral pyramid needs {} MiB, the adapter binds at most {} MiB", (ii_words * 4) >> 20, limit >> 20),
+                reason: format!(
+                    "integral pyramid needs {} MiB, the adapter binds at most {} MiB (scale the frame down, raise minSize, or use the CPU twin)",
+                    (ii_words * 4) >> 20,
+                    limit >> 20
+                ),
             }
             .into());
         }
