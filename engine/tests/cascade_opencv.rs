@@ -261,3 +261,30 @@ fn a_1080p_frame_on_the_gpu_equals_the_cpu_twin() {
     assert!(!cpu_raw.is_empty(), "candidates on the face");
     assert_eq!(sorted(gpu_raw), sorted(cpu_raw));
 }
+
+/// Odd frame sizes (a single window, partial tiles, layers of one row or
+/// column of windows): the GPU's raw candidates equal the CPU twin's on
+/// both spaces.
+#[test]
+fn odd_frame_sizes_on_the_gpu_equal_the_cpu_twin() {
+    let Some(dir) = shared_dir() else { return };
+    let Some(gpu) = test_gpu() else { return };
+    let Some(path) = cascade_path("haarcascade_frontalface_default.xml") else { return };
+    let c = Cascade::from_file(&path).unwrap();
+    let photo = image::open(dir.join("faces/images/grace_hopper.png")).unwrap().to_rgb8();
+    let p = DetectParams { min_size: (0, 0), ..params() };
+    for space in [IntegralSpace::Storage, IntegralSpace::Tiles] {
+        let mut gc = GpuCascade::with_space(gpu, &c, space).unwrap();
+        let mut total = 0;
+        for (w, h) in [(24, 24), (25, 31), (57, 200), (130, 129), (300, 97), (23, 60)] {
+            let rgb = image::imageops::resize(&photo, w, h, image::imageops::FilterType::Triangle);
+            let mut g = vec![0u8; (w * h) as usize];
+            marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
+            let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &p).unwrap();
+            let cpu_raw = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
+            total += cpu_raw.len();
+            assert_eq!(sorted(gpu_raw), sorted(cpu_raw), "{w}x{h} ({space:?})");
+        }
+        assert!(total > 0, "some candidates among the sizes ({space:?})");
+    }
+}
