@@ -697,32 +697,23 @@ fn tile_first(@builtin(global_invocation_id) gid: vec3<u32>) {
     judge_first(w.i, w.l, w.base, i32(TILE));
 }
 
-// The skin gate of the tiled passes, over every grid window at once: a
-// window that fails it is flagged 0 (as a flat one); the others go to their
-// tile's gate list (counters count_out + t) as their index in the tile, so
-// that tile_first_listed evaluates them only. (A gated window in tile_first
+// The skin gate of the tiled passes, per tile: a window that fails it is
+// flagged 0 (as a flat one); the others go to the tile's gate list
+// (counter count_out) as their index in the tile, so that
+// tile_first_listed evaluates them only. (A gated window in tile_first
 // would cost as much as any other: llvmpipe masks a failed lane but still
 // runs its uniform reads.)
 @compute @workgroup_size(64)
-fn tile_gate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = gid.y * nwg.x * WG + gid.x;
-    if i >= layers.total_windows { return; }
-    let w = window_of(i);
-    let l = w.l;
-    if !skin_ok(l, w.x, w.y) {
-        flags[i] = 0u;
+fn tile_gate(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= params.gc * params.gr { return; }
+    let w = tile_window(gid.x);
+    if !skin_ok(w.l, w.x, w.y) {
+        flags[w.i] = 0u;
         return;
     }
-    let col = w.x / l.ystep;
-    let row = w.y / l.ystep;
-    let bx = l.tile_g & 0xffffu;
-    let by = l.tile_g >> 16u;
-    let t = l.tile_first + (row / by) * l.tiles_x + col / bx;
-    let gc = min(bx, l.cols - (col / bx) * bx);
-    let at = atomicAdd(&tile_counts.n[params.count_out + t], 1u);
-    let info = tile_table[t];
-    if at < info.cap {
-        list_out.item[info.list_base + at] = vec2<u32>((row % by) * gc + col % bx, 0u);
+    let at = atomicAdd(&tile_counts.n[params.count_out], 1u);
+    if at < params.tile_cap {
+        list_out.item[params.list_base + at] = vec2<u32>(gid.x, 0u);
     }
 }
 

@@ -677,7 +677,6 @@ impl GpuCascade {
                     lists: &lists,
                     counts: &counts,
                     capacity,
-                    total_windows: windows,
                     total_rows: rows,
                     skin_min,
                     gate: match self.gate.as_ref() {

@@ -368,7 +368,7 @@ use Slot::{Read, ReadWrite, Uniform};
 
 const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
-const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite), (15, Read)];
+const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
 const PREPARE: &[(u32, Slot)] = &[(0, Uniform), (8, ReadWrite), (14, ReadWrite), (15, Read)];
 const PHASE: &[(u32, Slot)] =
@@ -440,7 +440,7 @@ impl TiledPipes {
 
 }
 
-/// The skin gate of the tiled passes: `tile_gate` over every window, then
+/// The skin gate of the tiled passes: `tile_gate` per tile, then
 /// `tile_first_listed` per tile on the windows that passed.
 #[derive(Debug)]
 pub(super) struct TileGate {
@@ -471,7 +471,6 @@ pub(super) struct TiledPlan {
     first_bgs: Vec<wgpu::BindGroup>,
     /// The skin gate's bind groups, when gated.
     gated: Option<GatedBinds>,
-    total_windows: u32,
     scan_bg: wgpu::BindGroup,
     /// Per phase: the prepare bind group, then each tile's.
     phase_bgs: Vec<(wgpu::BindGroup, Vec<wgpu::BindGroup>)>,
@@ -480,10 +479,11 @@ pub(super) struct TiledPlan {
     pub final_list: usize,
 }
 
-/// The gate pass, its prepare pass, and each tile's listed first pass.
+/// Each tile's gate pass, the prepare pass, and each tile's listed first
+/// pass.
 #[derive(Debug)]
 struct GatedBinds {
-    gate: wgpu::BindGroup,
+    gate: Vec<wgpu::BindGroup>,
     prepare: wgpu::BindGroup,
     listed: Vec<wgpu::BindGroup>,
 }
@@ -499,7 +499,6 @@ pub(super) struct TiledInputs<'a> {
     pub lists: &'a [wgpu::Buffer; 2],
     pub counts: &'a wgpu::Buffer,
     pub capacity: u32,
-    pub total_windows: u32,
     pub total_rows: u32,
     pub skin_min: u32,
     /// The gate's pipelines and skin integral, when gated.
@@ -603,11 +602,16 @@ impl TiledPlan {
         for (i, t) in inp.tiles.iter().enumerate() {
             slots.push(for_tile(t, Params { tile: i as u32, ..base }));
         }
-        // The gate: its pass, its prepare pass, each tile's listed pass.
+        // The gate: each tile's pass, the prepare pass, each tile's listed
+        // pass.
         let gate_base = (n_phases + 1) * n_tiles;
         let gate_slot0 = slots.len();
-        slots.push(Params { count_out: gate_base, ..base });
+        for (i, t) in inp.tiles.iter().enumerate() {
+            slots.push(for_tile(t, Params { tile: i as u32, count_out: gate_base + i as u32, ..base }));
+        }
+        let gate_prep_slot = slots.len();
         slots.push(Params { count_in: gate_base, args_slot: n_phases * n_tiles, ..base });
+        let listed_slot0 = slots.len();
         for (i, t) in inp.tiles.iter().enumerate() {
             slots.push(for_tile(t, Params { tile: i as u32, count_in: gate_base + i as u32, ..base }));
         }
@@ -677,23 +681,24 @@ impl TiledPlan {
             };
             let first_bgs = (0..inp.tiles.len()).map(|i| first_for(&pipes.first, first_slot0 + i, i, false)).collect();
             let gated = inp.gate.map(|(g, skin)| GatedBinds {
-                gate: bg(
-                    &g.gate,
-                    &[
-                        pslot(gate_slot0),
-                        entry(2, inp.layers),
-                        entry(4, inp.flags),
-                        entry(6, &inp.lists[1]),
-                        entry(9, skin),
-                        entry(14, &tile_counts),
-                        entry(15, &tile_table),
-                    ],
-                ),
+                gate: (0..inp.tiles.len())
+                    .map(|i| {
+                        let e = [
+                            pslot(gate_slot0 + i),
+                            entry(2, inp.layers),
+                            entry(4, inp.flags),
+                            entry(6, &inp.lists[1]),
+                            entry(9, skin),
+                            entry(14, &tile_counts),
+                        ];
+                        bg(&g.gate, &e)
+                    })
+                    .collect(),
                 prepare: bg(
                     &pipes.prepare,
-                    &[pslot(gate_slot0 + 1), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)],
+                    &[pslot(gate_prep_slot), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)],
                 ),
-                listed: (0..inp.tiles.len()).map(|i| first_for(&g.listed, gate_slot0 + 2 + i, i, true)).collect(),
+                listed: (0..inp.tiles.len()).map(|i| first_for(&g.listed, listed_slot0 + i, i, true)).collect(),
             });
             let scan_bg = bg(
                 &pipes.scan,
@@ -738,7 +743,6 @@ impl TiledPlan {
                 first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
                 first_bgs,
                 gated,
-                total_windows: inp.total_windows,
                 scan_bg,
                 phase_bgs,
                 total_rows: inp.total_rows,
@@ -757,14 +761,15 @@ impl TiledPlan {
     }
 
     /// The first pass of every tile; with `gate` (and a plan made for it),
-    /// the skin gate over all windows, then each tile's first pass on the
-    /// windows that passed.
+    /// each tile's skin gate, then each tile's first pass on the windows
+    /// that passed.
     pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&TileGate>) {
         if let (Some(g), Some(b)) = (gate, self.gated.as_ref()) {
-            let (x, y) = super::gpu::dims(self.total_windows);
             pass.set_pipeline(&g.gate);
-            pass.set_bind_group(0, &b.gate, &[]);
-            pass.dispatch_workgroups(x, y, 1);
+            for (bg, &groups) in b.gate.iter().zip(&self.first_groups) {
+                pass.set_bind_group(0, bg, &[]);
+                pass.dispatch_workgroups(groups, 1, 1);
+            }
             pass.set_pipeline(&pipes.prepare);
             pass.set_bind_group(0, &b.prepare, &[]);
             pass.dispatch_workgroups(self.n_tiles.div_ceil(WG), 1, 1);
