@@ -59,6 +59,22 @@ fn sorted(mut v: Vec<Rect>) -> Vec<Rect> {
     v
 }
 
+/// The GPU's raw candidates for an RGB frame and the CPU twin's (on the
+/// frame's gray, OpenCV 4's 15-bit conversion), both sorted.
+fn gpu_and_twin(
+    gpu: &marionette_engine::Gpu,
+    gc: &mut GpuCascade,
+    c: &Cascade,
+    rgb: &image::RgbImage,
+    p: &DetectParams,
+) -> (Vec<Rect>, Vec<Rect>) {
+    let (w, h) = rgb.dimensions();
+    let mut g = vec![0u8; (w * h) as usize];
+    marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
+    let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, p).unwrap();
+    (sorted(gpu_raw), sorted(cpu::detect_raw(c, &g, w, h, p).unwrap()))
+}
+
 fn params() -> DetectParams {
     DetectParams { scale_factor: 1.1, min_neighbors: 0, min_size: (24, 24), max_size: None }
 }
@@ -173,13 +189,10 @@ fn gpu_raw_candidates_equal_cpu_twin() {
             let img = "images/grace_hopper.png";
             let rgb = image::open(dir.join("faces").join(img)).unwrap().to_rgb8();
             let (w, h) = rgb.dimensions();
-            let mut g = vec![0u8; (w * h) as usize];
-            marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
-            let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &params()).unwrap();
-            let cpu_raw = cpu::detect_raw(&c, &g, w, h, &params()).unwrap();
+            let (gpu_raw, cpu_raw) = gpu_and_twin(gpu, &mut gc, &c, &rgb, &params());
             eprintln!("{name} {img} (GPU pyramid): gpu {} cpu {}", gpu_raw.len(), cpu_raw.len());
             assert!(!cpu_raw.is_empty(), "{name} {img}: candidates on a face photo");
-            assert_eq!(sorted(gpu_raw), sorted(cpu_raw), "{name} {img} (GPU pyramid)");
+            assert_eq!(gpu_raw, cpu_raw, "{name} {img} (GPU pyramid)");
             let levels = scale_levels(&c, w, h, &params()).unwrap();
             assert_eq!(gc.pyramid().unwrap().levels().len(), levels.len());
         }
@@ -206,9 +219,6 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
     let rgb = image::open(dir.join("faces/images/grace_hopper.png")).unwrap().to_rgb8();
     // The face and its surroundings, small: lavapipe runs shaders at CPU speed.
     let rgb = image::imageops::crop_imm(&rgb, 60, 20, 320, 300).to_image();
-    let (w, h) = rgb.dimensions();
-    let mut g = vec![0u8; (w * h) as usize];
-    marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
     let cascades = [
         ("/usr/share/opencv4/haarcascades", "haarcascade_smile.xml", true),
         ("/usr/share/opencv4/haarcascades", "haarcascade_eye_tree_eyeglasses.xml", true),
@@ -228,11 +238,10 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         let mut gc = GpuCascade::with_space(gpu, &c, space).unwrap();
         let name = format!("{name} ({space:?})");
         let p = DetectParams { min_size: (0, 0), ..params() };
-        let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &p).unwrap();
-        let cpu_raw = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
+        let (gpu_raw, cpu_raw) = gpu_and_twin(gpu, &mut gc, &c, &rgb, &p);
         eprintln!("{name}: gpu {} cpu {}", gpu_raw.len(), cpu_raw.len());
         assert!(!cpu_raw.is_empty(), "{name}: some candidates on a face");
-        assert_eq!(sorted(gpu_raw), sorted(cpu_raw), "{name}");
+        assert_eq!(gpu_raw, cpu_raw, "{name}");
     }
 }
 
@@ -248,18 +257,15 @@ fn a_1080p_frame_on_the_gpu_equals_the_cpu_twin() {
     let rgb = image::open(dir.join("faces/images/grace_hopper.png")).unwrap().to_rgb8();
     let rgb = image::imageops::resize(&rgb, 1920, 1080, image::imageops::FilterType::Triangle);
     let (w, h) = rgb.dimensions();
-    let mut g = vec![0u8; (w * h) as usize];
-    marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
     let p = params();
     let levels = scale_levels(&c, w, h, &p).unwrap();
     let words = marionette_engine::cascade::gpu::pack_layout(&c, &levels).1;
     assert!(words * 4 > 64 << 20, "the pyramid is past the floor ({} MiB)", (words * 4) >> 20);
     let mut gc = GpuCascade::new(gpu, &c).unwrap();
-    let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &p).unwrap();
-    let cpu_raw = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
+    let (gpu_raw, cpu_raw) = gpu_and_twin(gpu, &mut gc, &c, &rgb, &p);
     eprintln!("1920x1080 ({:?}): gpu {} cpu {}", gc.space(), gpu_raw.len(), cpu_raw.len());
     assert!(!cpu_raw.is_empty(), "candidates on the face");
-    assert_eq!(sorted(gpu_raw), sorted(cpu_raw));
+    assert_eq!(gpu_raw, cpu_raw);
 }
 
 /// Odd frame sizes (a single window, partial tiles, layers of one row or
@@ -278,12 +284,9 @@ fn odd_frame_sizes_on_the_gpu_equal_the_cpu_twin() {
         let mut total = 0;
         for (w, h) in [(24, 24), (25, 31), (57, 200), (130, 129), (300, 97), (23, 60)] {
             let rgb = image::imageops::resize(&photo, w, h, image::imageops::FilterType::Triangle);
-            let mut g = vec![0u8; (w * h) as usize];
-            marionette_engine::pyramid::cpu::rgb_to_gray(rgb.as_raw(), w, h, &mut g).unwrap();
-            let gpu_raw = gc.detect_raw_rgb(gpu, rgb.as_raw(), w, h, &p).unwrap();
-            let cpu_raw = cpu::detect_raw(&c, &g, w, h, &p).unwrap();
+            let (gpu_raw, cpu_raw) = gpu_and_twin(gpu, &mut gc, &c, &rgb, &p);
             total += cpu_raw.len();
-            assert_eq!(sorted(gpu_raw), sorted(cpu_raw), "{w}x{h} ({space:?})");
+            assert_eq!(gpu_raw, cpu_raw, "{w}x{h} ({space:?})");
         }
         assert!(total > 0, "some candidates among the sizes ({space:?})");
     }
