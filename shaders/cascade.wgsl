@@ -41,7 +41,6 @@ struct Params {
     // The tiled passes (tile_*): this dispatch's tile of layer `layer`: the
     // integral origin (tx0, ty0) of its uniform tiles, its grid windows
     // (c0, r0) .. (c0 + gc, r0 + gr), its list region and capacity.
-    tile: u32,
     layer: u32,
     tx0: u32,
     ty0: u32,
@@ -59,6 +58,7 @@ struct Params {
     _pad0: u32,
     _pad1: u32,
     _pad2: u32,
+    _pad3: u32,
 }
 
 struct Layer {

@@ -124,7 +124,7 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
             // A loaded cascade's indices are valid (the parser checks them).
             let Some(n) = c.nodes.get(t.first_node as usize) else { continue };
             let Some(f) = c.haar.get(n.feature as usize) else { continue };
-            let leaf = |idx: i32| to_fixed(c.leaves.get((t.first_leaf as i32 - idx) as usize).copied().unwrap_or(0.0));
+            let leaf = |idx: i32| c.leaf_fixed((t.first_leaf as i32 - idx) as usize);
             w.push(n.threshold.to_bits());
             w.extend(f.weights.iter().map(|v| v.to_bits()));
             for r in &f.rects {
@@ -286,7 +286,6 @@ pub(super) struct Params {
     pub args_slot: u32,
     pub skin_min: u32,
     pub out_global: u32,
-    pub tile: u32,
     pub layer: u32,
     pub tx0: u32,
     pub ty0: u32,
@@ -299,7 +298,7 @@ pub(super) struct Params {
     pub n_tiles: u32,
     pub tile_base: u32,
     pub n_tables: u32,
-    pub _pad: [u32; 3],
+    pub _pad: [u32; 4],
 }
 
 /// Buffers sized for one frame geometry.

@@ -105,12 +105,12 @@ const SINGLE_PHASES: usize = 3;
 pub fn tile_phases(n_groups: usize, budget: usize) -> Vec<Vec<usize>> {
     let budget = budget.max(1);
     let mut out = Vec::new();
-    let (mut g, mut len) = (0, 1);
+    let mut g = 0;
     while g < n_groups {
-        let end = (g + len.min(budget)).min(n_groups);
+        let len = if out.len() < SINGLE_PHASES { 1 } else { budget };
+        let end = (g + len).min(n_groups);
         out.push((g..end).collect());
         g = end;
-        len = if out.len() < SINGLE_PHASES { 1 } else { budget };
     }
     out
 }
@@ -599,21 +599,21 @@ impl TiledPlan {
             slots.push(Params { tile_base: b * per_buf, ..base });
         }
         let first_slot0 = slots.len();
-        for (i, t) in inp.tiles.iter().enumerate() {
-            slots.push(for_tile(t, Params { tile: i as u32, ..base }));
+        for t in inp.tiles {
+            slots.push(for_tile(t, base));
         }
         // The gate: each tile's pass, the prepare pass, each tile's listed
         // pass.
         let gate_base = (n_phases + 1) * n_tiles;
         let gate_slot0 = slots.len();
         for (i, t) in inp.tiles.iter().enumerate() {
-            slots.push(for_tile(t, Params { tile: i as u32, count_out: gate_base + i as u32, ..base }));
+            slots.push(for_tile(t, Params { count_out: gate_base + i as u32, ..base }));
         }
         let gate_prep_slot = slots.len();
         slots.push(Params { count_in: gate_base, args_slot: n_phases * n_tiles, ..base });
         let listed_slot0 = slots.len();
         for (i, t) in inp.tiles.iter().enumerate() {
-            slots.push(for_tile(t, Params { tile: i as u32, count_in: gate_base + i as u32, ..base }));
+            slots.push(for_tile(t, Params { count_in: gate_base + i as u32, ..base }));
         }
         let phase_slot0 = slots.len();
         for p in 0..n_phases {
@@ -623,7 +623,6 @@ impl TiledPlan {
                 slots.push(for_tile(
                     t,
                     Params {
-                        tile: i,
                         count_in: p * n_tiles + i,
                         count_out: (p + 1) * n_tiles + i,
                         out_global: u32::from(p + 1 == n_phases),
