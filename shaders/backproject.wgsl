@@ -5,7 +5,7 @@
 // point), exactly as cv::cvtColor. The Rust twin is
 // `marionette_engine::backproject::cpu`.
 //
-// Frame: byte i of the RGB stream is (frame[i / 4] >> (8 * (i % 4))) & 0xff.
+// Frame: byte i of the RGB stream is (frame_word(i / 4) >> (8 * (i % 4))) & 0xff.
 // Four pixels are 12 bytes = 3 words, always word-aligned, so one invocation
 // of `back_project` converts 4 pixels and writes one output word (4 u8).
 
@@ -46,7 +46,20 @@ struct Params {
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> frame: array<u32>;
+// The frame (engine/src/frame.rs): word i of the packed RGB stream is
+// component i % 4 of texel i / 4, 2^FRAME_ROW_LOG2 texels a texture row.
+@group(0) @binding(1) var frame: texture_2d<u32>;
+const FRAME_ROW_LOG2: u32 = 11u;
+
+fn frame_quad(t: u32) -> vec4<u32> {
+    return textureLoad(frame, vec2<u32>(t & ((1u << FRAME_ROW_LOG2) - 1u), t >> FRAME_ROW_LOG2), 0);
+}
+
+fn frame_word(i: u32) -> u32 {
+    let q = frame_quad(i >> 2u);
+    let c = i & 3u;
+    return select(select(q.x, q.y, c == 1u), select(q.z, q.w, c == 3u), c >= 2u);
+}
 @group(0) @binding(2) var<storage, read> mask: array<u32>;
 // TABLES BEGIN
 // Where the tables live depends on the adapter (engine/src/backproject.rs
@@ -116,9 +129,9 @@ fn byte_of(w: u32, k: u32) -> u32 {
 
 // Pixels 4q..4q+3 (all inside the frame) as one word of probabilities.
 fn project_four(q: u32) -> u32 {
-    let w0 = frame[3u * q];
-    let w1 = frame[3u * q + 1u];
-    let w2 = frame[3u * q + 2u];
+    let w0 = frame_word(3u * q);
+    let w1 = frame_word(3u * q + 1u);
+    let w2 = frame_word(3u * q + 2u);
     // bytes: w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3
     return prob_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
         | (prob_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
@@ -146,9 +159,9 @@ fn project_word(q: u32) {
         // The last, partial group of a frame whose pixel count is not a multiple of 4.
         for (var k = 0u; first + k < params.pixels; k++) {
             let i = 3u * (first + k);
-            let r = byte_of(frame[i / 4u], i % 4u);
-            let g = byte_of(frame[(i + 1u) / 4u], (i + 1u) % 4u);
-            let b = byte_of(frame[(i + 2u) / 4u], (i + 2u) % 4u);
+            let r = byte_of(frame_word(i / 4u), i % 4u);
+            let g = byte_of(frame_word((i + 1u) / 4u), (i + 1u) % 4u);
+            let b = byte_of(frame_word((i + 2u) / 4u), (i + 2u) % 4u);
             out |= prob_of(r, g, b) << (8u * k);
         }
     }
@@ -188,22 +201,22 @@ fn expand_nibble(n: u32) -> u32 {
 fn back_project_bits(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let id = (wid.y * params.groups_x + wid.x) * WG + lid;
     let wpr = (params.width + 31u) / 32u;
-    if id >= wpr * (params.pixels / params.width) {
-        return;
-    }
-    let m = bits[id];
-    if m == 0u {
-        return;
+    var m = 0u;
+    if id < wpr * (params.pixels / params.width) {
+        m = bits[id];
     }
     let y = id / wpr;
     let x0 = 32u * (id - y * wpr);
     let q0 = (y * params.width + x0) / 4u;
-    let n = min(params.width - x0, 32u) / 4u;
-    for (var k = 0u; k < n; k++) {
-        let nib = (m >> (4u * k)) & 0xfu;
-        if nib != 0u {
-            prob[q0 + k] = project_four(q0 + k) & expand_nibble(nib);
-        }
+    // One trip per 4-pixel group with skin, lowest first. llvmpipe runs a
+    // batch of lanes until every lane's loop ends (a lane's `return` does
+    // not end it), so segments without skin must cost no trip at all.
+    var rest = m;
+    while rest != 0u {
+        let k = firstTrailingBit(rest) / 4u;
+        let nib = (rest >> (4u * k)) & 0xfu;
+        rest &= ~(0xfu << (4u * k));
+        prob[q0 + k] = project_four(q0 + k) & expand_nibble(nib);
     }
 }
 
@@ -226,9 +239,9 @@ fn histogram(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
         return;
     }
     let i = 3u * p;
-    let r = byte_of(frame[i / 4u], i % 4u);
-    let g = byte_of(frame[(i + 1u) / 4u], (i + 1u) % 4u);
-    let b = byte_of(frame[(i + 2u) / 4u], (i + 2u) % 4u);
+    let r = byte_of(frame_word(i / 4u), i % 4u);
+    let g = byte_of(frame_word((i + 1u) / 4u), (i + 1u) % 4u);
+    let b = byte_of(frame_word((i + 2u) / 4u), (i + 2u) % 4u);
     let c = hsv(i32(r), i32(g), i32(b));
     if u32(c.y) < params.smin || u32(c.z) < params.vmin || u32(c.z) > params.vmax {
         return;

@@ -57,7 +57,20 @@ const COEF_BITS: u32 = 8u;
 const ONE: u32 = 256u;
 
 @group(0) @binding(0) var<uniform> params: Params;
-@group(0) @binding(1) var<storage, read> frame: array<u32>;
+// The frame (engine/src/frame.rs): word i of the packed RGB stream is
+// component i % 4 of texel i / 4, 2^FRAME_ROW_LOG2 texels a texture row.
+@group(0) @binding(1) var frame: texture_2d<u32>;
+const FRAME_ROW_LOG2: u32 = 11u;
+
+fn frame_quad(t: u32) -> vec4<u32> {
+    return textureLoad(frame, vec2<u32>(t & ((1u << FRAME_ROW_LOG2) - 1u), t >> FRAME_ROW_LOG2), 0);
+}
+
+fn frame_word(i: u32) -> u32 {
+    let q = frame_quad(i >> 2u);
+    let c = i & 3u;
+    return select(select(q.x, q.y, c == 1u), select(q.z, q.w, c == 3u), c >= 2u);
+}
 @group(0) @binding(2) var<storage, read_write> gray: array<u32>;
 // A uniform buffer (at most 255 levels, engine/src/pyramid.rs pads it): on
 // llvmpipe a uniform read is a gather, a storage read a per-lane loop.
@@ -86,18 +99,16 @@ fn flat_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * WG;
 }
 
-fn frame_byte(i: u32) -> u32 {
-    return (frame[i >> 2u] >> (8u * (i & 3u))) & 0xffu;
+fn byte_of(w: u32, k: u32) -> u32 {
+    return (w >> (8u * k)) & 0xffu;
 }
 
-fn gray_of(p: u32) -> u32 {
-    let r = frame_byte(3u * p);
-    let g = frame_byte(3u * p + 1u);
-    let b = frame_byte(3u * p + 2u);
+fn gray_of(r: u32, g: u32, b: u32) -> u32 {
     return (r * GRAY_R + g * GRAY_G + b * GRAY_B + (1u << (GRAY_SHIFT - 1u))) >> GRAY_SHIFT;
 }
 
-// One invocation per gray word: pixels 4i .. 4i + 3 (12 RGB bytes).
+// One invocation per gray word: pixels 4i .. 4i + 3, the 12 RGB bytes of
+// frame words 3i .. 3i + 2 (the stream is padded to whole texels).
 @compute @workgroup_size(256)
 fn to_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = flat_index(gid, nwg);
@@ -105,13 +116,17 @@ fn to_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     if (i * 4u >= n) {
         return;
     }
-    var word = 0u;
-    for (var k = 0u; k < 4u; k++) {
-        let p = i * 4u + k;
-        if (p < n) {
-            word |= gray_of(p) << (8u * k);
-        }
-    }
+    // bytes: w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3
+    let w0 = frame_word(3u * i);
+    let w1 = frame_word(3u * i + 1u);
+    let w2 = frame_word(3u * i + 2u);
+    var word = gray_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
+        | (gray_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
+        | (gray_of(byte_of(w1, 2u), byte_of(w1, 3u), byte_of(w2, 0u)) << 16u)
+        | (gray_of(byte_of(w2, 1u), byte_of(w2, 2u), byte_of(w2, 3u)) << 24u);
+    // The last word of a frame whose pixel count is not a multiple of 4: zero past the end.
+    let valid = min(n - 4u * i, 4u);
+    word &= select(0xffffffffu, (1u << (8u * valid)) - 1u, valid < 4u);
     gray[i] = word;
 }
 

@@ -13,7 +13,7 @@
 // Work happens on bit masks, 32 pixels a u32 word, rows padded to whole words
 // (bit i of word w of row y is pixel x = 32 w + i; padding bits are 0):
 //   skin_color   one invocation per word: 32 pixels of colour -> 1 word of raw bits
-//                (skin_color_hsv: with the HSV box as well).
+//                (skin_color_hsv: with the HSV box as well; `_quads`: whole texels).
 //   skin_morph   one invocation per word column and strip of `strip_rows` rows:
 //                streams rows top to bottom through erode/dilate/erode windows,
 //                writing the final bits and, when the width is a multiple of 4
@@ -77,7 +77,20 @@ const YCBI: i32 = 9241;
 const CRCB_BIAS: i32 = 2105344;
 const HSV_SHIFT: u32 = 12u;
 
-@group(0) @binding(0) var<storage, read> rgb: array<u32>;
+// The frame (engine/src/frame.rs): word i of the packed RGB stream is
+// component i % 4 of texel i / 4, 2^FRAME_ROW_LOG2 texels a texture row.
+@group(0) @binding(0) var frame: texture_2d<u32>;
+const FRAME_ROW_LOG2: u32 = 11u;
+
+fn frame_quad(t: u32) -> vec4<u32> {
+    return textureLoad(frame, vec2<u32>(t & ((1u << FRAME_ROW_LOG2) - 1u), t >> FRAME_ROW_LOG2), 0);
+}
+
+fn frame_word(i: u32) -> u32 {
+    let q = frame_quad(i >> 2u);
+    let c = i & 3u;
+    return select(select(q.x, q.y, c == 1u), select(q.z, q.w, c == 3u), c >= 2u);
+}
 @group(0) @binding(1) var<storage, read_write> raw_bits: array<u32>;
 @group(0) @binding(2) var<storage, read_write> final_bits: array<u32>;
 @group(0) @binding(3) var<storage, read_write> mask: array<u32>;
@@ -141,20 +154,43 @@ fn column_mask(w: u32) -> u32 {
 }
 
 // skin_color (YCrCb box) and skin_color_hsv (YCrCb and HSV boxes, for
-// `use_hsv`): 32 pixels of colour -> 1 word of raw bits.
+// `use_hsv`): 32 pixels of colour -> 1 word of raw bits. The `_quads`
+// variants, for widths that are a multiple of 16 (every segment then starts
+// on a texel), fetch the segment's 96 bytes as six texels.
 @compute @workgroup_size(64)
 fn skin_color(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
               @builtin(local_invocation_index) lid: u32) {
-    color_word(invocation_index(wg, nwg, lid), false);
+    color_word(invocation_index(wg, nwg, lid), false, false);
 }
 
 @compute @workgroup_size(64)
 fn skin_color_hsv(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
                   @builtin(local_invocation_index) lid: u32) {
-    color_word(invocation_index(wg, nwg, lid), true);
+    color_word(invocation_index(wg, nwg, lid), true, false);
 }
 
-fn color_word(id: u32, hsv: bool) {
+@compute @workgroup_size(64)
+fn skin_color_quads(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                    @builtin(local_invocation_index) lid: u32) {
+    color_word(invocation_index(wg, nwg, lid), false, true);
+}
+
+@compute @workgroup_size(64)
+fn skin_color_hsv_quads(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>,
+                        @builtin(local_invocation_index) lid: u32) {
+    color_word(invocation_index(wg, nwg, lid), true, true);
+}
+
+// Bits i..i+3 of the 4 pixels in words f0 f1 f2 (bytes r0 g0 b0 r1 | g1 b1 r2 g2 | b2 r3 g3 b3).
+fn four_bits(f0: u32, f1: u32, f2: u32, i: u32, hsv: bool) -> u32 {
+    return pixel_bit(f0 & 0xffu, (f0 >> 8u) & 0xffu, (f0 >> 16u) & 0xffu, i, hsv)
+        | pixel_bit(f0 >> 24u, f1 & 0xffu, (f1 >> 8u) & 0xffu, i + 1u, hsv)
+        | pixel_bit((f1 >> 16u) & 0xffu, f1 >> 24u, f2 & 0xffu, i + 2u, hsv)
+        | pixel_bit((f2 >> 8u) & 0xffu, (f2 >> 16u) & 0xffu, f2 >> 24u, i + 3u, hsv);
+}
+
+// `hsv` and `quads` are literals at every call (see pixel_bit).
+fn color_word(id: u32, hsv: bool, quads: bool) {
     if (id >= p.words_per_row * p.height) {
         return;
     }
@@ -162,25 +198,31 @@ fn color_word(id: u32, hsv: bool) {
     let w = id - y * p.words_per_row;
     // First byte of the segment, as a word index and a bit shift.
     let byte0 = (y * p.width + 32u * w) * 3u;
-    let s = (byte0 & 3u) * 8u;
-    var k = byte0 >> 2u;
-    var a0 = rgb[k];
     var bits = 0u;
-    // 8 groups of 4 pixels = 12 bytes = 3 words each.
-    for (var g = 0u; g < 8u; g = g + 1u) {
-        let a1 = rgb[k + 1u];
-        let a2 = rgb[k + 2u];
-        let a3 = rgb[k + 3u];
-        let f0 = funnel(a0, a1, s);
-        let f1 = funnel(a1, a2, s);
-        let f2 = funnel(a2, a3, s);
-        let i = 4u * g;
-        bits = bits | pixel_bit(f0 & 0xffu, (f0 >> 8u) & 0xffu, (f0 >> 16u) & 0xffu, i, hsv);
-        bits = bits | pixel_bit(f0 >> 24u, f1 & 0xffu, (f1 >> 8u) & 0xffu, i + 1u, hsv);
-        bits = bits | pixel_bit((f1 >> 16u) & 0xffu, f1 >> 24u, f2 & 0xffu, i + 2u, hsv);
-        bits = bits | pixel_bit((f2 >> 8u) & 0xffu, (f2 >> 16u) & 0xffu, f2 >> 24u, i + 3u, hsv);
-        a0 = a3;
-        k = k + 3u;
+    if (quads) {
+        // byte0 is a multiple of 16: texels t..t+5, 16 pixels in three.
+        let t = byte0 >> 4u;
+        for (var h = 0u; h < 2u; h = h + 1u) {
+            let q0 = frame_quad(t + 3u * h);
+            let q1 = frame_quad(t + 3u * h + 1u);
+            let q2 = frame_quad(t + 3u * h + 2u);
+            let i = 16u * h;
+            bits = bits | four_bits(q0.x, q0.y, q0.z, i, hsv) | four_bits(q0.w, q1.x, q1.y, i + 4u, hsv)
+                | four_bits(q1.z, q1.w, q2.x, i + 8u, hsv) | four_bits(q2.y, q2.z, q2.w, i + 12u, hsv);
+        }
+    } else {
+        let s = (byte0 & 3u) * 8u;
+        var k = byte0 >> 2u;
+        var a0 = frame_word(k);
+        // 8 groups of 4 pixels = 12 bytes = 3 words each.
+        for (var g = 0u; g < 8u; g = g + 1u) {
+            let a1 = frame_word(k + 1u);
+            let a2 = frame_word(k + 2u);
+            let a3 = frame_word(k + 3u);
+            bits = bits | four_bits(funnel(a0, a1, s), funnel(a1, a2, s), funnel(a2, a3, s), 4u * g, hsv);
+            a0 = a3;
+            k = k + 3u;
+        }
     }
     raw_bits[id] = bits & column_mask(w);
 }

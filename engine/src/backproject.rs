@@ -560,7 +560,7 @@ impl BackProjector {
                 layout: &self.histogram.get_bind_group_layout(0),
                 entries: &[
                     entry(0, &self.hist_params),
-                    entry(1, frame.buffer()),
+                    frame_entry(1, frame),
                     entry(2, mask.unwrap_or(&self.no_mask)),
                     entry(3, &self.tables),
                     entry(5, &self.counts),
@@ -642,7 +642,7 @@ impl BackProjector {
             layout: &self.project.get_bind_group_layout(0),
             entries: &[
                 entry(0, &self.project_params),
-                entry(1, frame.buffer()),
+                frame_entry(1, frame),
                 entry(2, mask.unwrap_or(&self.no_mask)),
                 entry(3, &self.tables),
                 entry(4, out.buffer()),
@@ -692,12 +692,13 @@ impl BackProjector {
             ..Params::default()
         };
         gpu.queue().write_buffer(&self.bits_params, 0, bytemuck::bytes_of(&p));
+        let pipeline = &self.project_bits;
         let bind = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("backproject bits"),
-            layout: &self.project_bits.get_bind_group_layout(0),
+            layout: &pipeline.get_bind_group_layout(0),
             entries: &[
                 entry(0, &self.bits_params),
-                entry(1, frame.buffer()),
+                frame_entry(1, frame),
                 entry(3, &self.tables),
                 entry(4, out.buffer()),
                 entry(6, bits),
@@ -706,7 +707,7 @@ impl BackProjector {
         encoder.clear_buffer(out.buffer(), 0, None);
         let mut pass =
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("backproject bits"), timestamp_writes: None });
-        pass.set_pipeline(&self.project_bits);
+        pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &bind, &[]);
         pass.dispatch_workgroups(gx, gy, 1);
         Ok(())
@@ -732,4 +733,8 @@ impl BackProjector {
 
 fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
     wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() }
+}
+
+fn frame_entry(binding: u32, frame: &GpuFrame) -> wgpu::BindGroupEntry<'_> {
+    wgpu::BindGroupEntry { binding, resource: wgpu::BindingResource::TextureView(frame.view()) }
 }

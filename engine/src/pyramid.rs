@@ -437,7 +437,15 @@ impl Pyramid {
             )));
         }
         gpu.scoped(|| {
-            bind(gpu, "pyramid gray", &self.pipelines.gray, &[(0, &self.pyr_params), (1, frame.buffer()), (2, &self.gray)])
+            gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("pyramid gray"),
+                layout: &self.pipelines.gray.get_bind_group_layout(0),
+                entries: &[
+                    wgpu::BindGroupEntry { binding: 0, resource: self.pyr_params.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(frame.view()) },
+                    wgpu::BindGroupEntry { binding: 2, resource: self.gray.as_entire_binding() },
+                ],
+            })
         })
     }
 

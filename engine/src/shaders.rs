@@ -17,11 +17,7 @@ pub const ALL: &[(&str, &str)] = &[
     ("camshift.wgsl", crate::camshift::SHADER),
     ("skin.wgsl", crate::skin::SHADER),
     ("plane.wgsl", crate::plane::SHADER),
-    ("skin.wgsl", SKIN),
 ];
-
-/// Skin segmentation: YCrCb/HSV box and 3x3 open+close (`crate::skin`).
-pub const SKIN: &str = include_str!("../../shaders/skin.wgsl");
 
 /// The source of the shader file `name` from [`ALL`].
 pub fn source(name: &str) -> Result<&'static str, GpuError> {

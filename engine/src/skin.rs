@@ -252,6 +252,9 @@ pub struct Skin {
     layout: wgpu::BindGroupLayout,
     color: wgpu::ComputePipeline,
     color_hsv: wgpu::ComputePipeline,
+    /// The same, fetching whole texels (widths that are a multiple of 16).
+    color_quads: wgpu::ComputePipeline,
+    color_hsv_quads: wgpu::ComputePipeline,
     morph: wgpu::ComputePipeline,
     expand: wgpu::ComputePipeline,
     expand_raw: wgpu::ComputePipeline,
@@ -425,7 +428,7 @@ impl SkinMask {
 }
 
 impl Skin {
-    /// Compiles `shaders/skin.wgsl` and its nine entry points.
+    /// Compiles `shaders/skin.wgsl` and its eleven entry points.
     pub fn new(gpu: &Gpu) -> Result<Self, GpuError> {
         let module = gpu.shader("skin.wgsl", SHADER)?;
         let storage = |binding: u32, read_only: bool| wgpu::BindGroupLayoutEntry {
@@ -442,7 +445,16 @@ impl Skin {
             let layout = gpu.device().create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
                 label: Some("skin"),
                 entries: &[
-                    storage(0, true),
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Texture {
+                            sample_type: wgpu::TextureSampleType::Uint,
+                            view_dimension: wgpu::TextureViewDimension::D2,
+                            multisampled: false,
+                        },
+                        count: None,
+                    },
                     storage(1, false),
                     storage(2, false),
                     storage(3, false),
@@ -483,6 +495,8 @@ impl Skin {
         Ok(Self {
             color: pipeline("skin_color")?,
             color_hsv: pipeline("skin_color_hsv")?,
+            color_quads: pipeline("skin_color_quads")?,
+            color_hsv_quads: pipeline("skin_color_hsv_quads")?,
             morph: pipeline("skin_morph")?,
             expand: pipeline("skin_expand")?,
             expand_raw: pipeline("skin_expand_raw")?,
@@ -513,7 +527,7 @@ impl Skin {
                 label: Some("skin"),
                 layout: &self.layout,
                 entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: frame.buffer().as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 0, resource: wgpu::BindingResource::TextureView(frame.view()) },
                     wgpu::BindGroupEntry { binding: 1, resource: mask.raw_bits.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 2, resource: mask.final_bits.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 3, resource: mask.mask.as_entire_binding() },
@@ -538,7 +552,13 @@ impl Skin {
             pass.dispatch_workgroups(x, y, 1);
         };
         let hsv = binding.switches.hsv.load(Ordering::Relaxed);
-        dispatch(if hsv { &self.color_hsv } else { &self.color }, wpr * h);
+        let color = match (hsv, w.is_multiple_of(16)) {
+            (false, false) => &self.color,
+            (true, false) => &self.color_hsv,
+            (false, true) => &self.color_quads,
+            (true, true) => &self.color_hsv_quads,
+        };
+        dispatch(color, wpr * h);
         let morphology = binding.switches.morphology.load(Ordering::Relaxed);
         if morphology {
             dispatch(&self.morph, wpr * h.div_ceil(STRIP_ROWS));

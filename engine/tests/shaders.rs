@@ -33,3 +33,17 @@ fn registered_sources_are_the_files() {
         assert_eq!(&disk, src, "{name}");
     }
 }
+
+/// The kernels that read a frame declare its texture layout as
+/// `engine/src/frame.rs` does.
+#[test]
+fn frame_readers_share_the_frame_layout() {
+    let want = format!("const FRAME_ROW_LOG2: u32 = {}u;", marionette_engine::frame::TEXELS_PER_ROW_LOG2);
+    for name in ["skin.wgsl", "backproject.wgsl", "pyramid.wgsl"] {
+        let src = marionette_engine::shaders::source(name).expect("registered");
+        assert!(src.contains("var frame: texture_2d<u32>;"), "{name} reads the frame texture");
+        assert!(src.contains(&want), "{name} declares {want}");
+    }
+    let readers = marionette_engine::shaders::ALL.iter().filter(|(_, s)| s.contains("var frame: texture_2d<u32>;")).count();
+    assert_eq!(readers, 3, "no other shader reads the frame");
+}

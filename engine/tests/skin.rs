@@ -177,6 +177,21 @@ fn gpu_matches_cpu_twin_on_random_frames() {
         let p = random_params(&mut rng);
         cases.push((rng.random_range(1..150), rng.random_range(1..90), p));
     }
+    // Widths that are multiples of 16 take the whole-texel kernels
+    // (skin_color_quads, skin_color_hsv_quads), the others the word ones;
+    // frames over 32 KiB span several rows of the frame texture.
+    let hsv = SkinParams {
+        hsv: Some(HsvBox { h: Range::new(0, 25), s: Range::new(40, 200), v: Range::new(60, 255) }),
+        ..SkinParams::default()
+    };
+    cases.extend([
+        (16, 3, SkinParams::default()),
+        (48, 21, hsv),
+        (176, 70, SkinParams::default()),
+        (176, 70, hsv),
+        (200, 64, hsv.raw()),
+        (200, 64, SkinParams::default()),
+    ]);
     for (w, h, p) in cases {
         let rgb = random_frame(&mut rng, w, h);
         let (bytes, bits) = gpu_mask(gpu, &skin, &rgb, w, h, &p);
