@@ -42,7 +42,18 @@ struct Params {
     rh: u32,
     // Workgroups in x of the 2-D dispatch.
     groups_x: u32,
-    _pad: u32,
+    // back_project_bits_grid: the occupancy grid's threshold and columns
+    // (cells of 4x4 pixels), and the rectangle it does not count
+    // (x0, y0, x1, y1; empty: none).
+    threshold: u32,
+    cols: u32,
+    ex_x0: u32,
+    ex_y0: u32,
+    ex_x1: u32,
+    ex_y1: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -117,7 +128,7 @@ fn hsv(r: i32, g: i32, b: i32) -> vec3<i32> {
 // The back-projected probability of one pixel (0 when gated out).
 fn prob_of(r: u32, g: u32, b: u32) -> u32 {
     let c = hsv(i32(r), i32(g), i32(b));
-    let keep = u32(c.y) >= params.smin && u32(c.z) >= params.vmin && u32(c.z) <= params.vmax;
+    let keep = (u32(c.y) >= params.smin) & (u32(c.z) >= params.vmin) & (u32(c.z) <= params.vmax);
     let e = u32(c.x) * 256u + u32(c.y);
     let p = (table(HS + (e >> 2u)) >> (8u * (e & 3u))) & 0xffu;
     return select(0u, p, keep);
@@ -197,9 +208,9 @@ fn expand_nibble(n: u32) -> u32 {
     return ((n * 0x00204081u) & 0x01010101u) * 0xffu;
 }
 
-@compute @workgroup_size(256)
-fn back_project_bits(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let id = (wid.y * params.groups_x + wid.x) * WG + lid;
+// Mask word `id`'s segment: its mask word (0 past the frame), row, first
+// pixel x and first output word.
+fn segment(id: u32) -> vec4<u32> {
     let wpr = (params.width + 31u) / 32u;
     var m = 0u;
     if id < wpr * (params.pixels / params.width) {
@@ -207,17 +218,62 @@ fn back_project_bits(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invoc
     }
     let y = id / wpr;
     let x0 = 32u * (id - y * wpr);
-    let q0 = (y * params.width + x0) / 4u;
-    // One trip per 4-pixel group with skin, lowest first. llvmpipe runs a
-    // batch of lanes until every lane's loop ends (a lane's `return` does
-    // not end it), so segments without skin must cost no trip at all.
-    var rest = m;
+    return vec4<u32>(m, y, x0, (y * params.width + x0) / 4u);
+}
+
+// The lowest 4-pixel group of `rest` with skin: its index k and nibble, removed from `rest`.
+fn next_group(rest: ptr<function, u32>) -> vec2<u32> {
+    let k = firstTrailingBit(*rest) / 4u;
+    let nib = (*rest >> (4u * k)) & 0xfu;
+    *rest &= ~(0xfu << (4u * k));
+    return vec2<u32>(k, nib);
+}
+
+// One trip per 4-pixel group with skin: a batch of lanes whose segments
+// have no skin runs no trip at all.
+@compute @workgroup_size(256)
+fn back_project_bits(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let s = segment((wid.y * params.groups_x + wid.x) * WG + lid);
+    var rest = s.x;
     while rest != 0u {
-        let k = firstTrailingBit(rest) / 4u;
-        let nib = (rest >> (4u * k)) & 0xfu;
-        rest &= ~(0xfu << (4u * k));
-        prob[q0 + k] = project_four(q0 + k) & expand_nibble(nib);
+        let g = next_group(&rest);
+        prob[s.w + g.x] = project_four(s.w + g.x) & expand_nibble(g.y);
     }
+}
+
+// back_project_bits, and the occupancy grid of the result (shaders/cells.wgsl
+// count_cells with cells of 4x4 pixels) outside the excluded rectangle, as
+// atomic adds onto `grid`, which the host clears first.
+@group(0) @binding(7) var<storage, read_write> grid: array<atomic<u32>>;
+
+@compute @workgroup_size(256)
+fn back_project_bits_grid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let s = segment((wid.y * params.groups_x + wid.x) * WG + lid);
+    var rest = s.x;
+    while rest != 0u {
+        let g = next_group(&rest);
+        let v = project_four(s.w + g.x) & expand_nibble(g.y);
+        prob[s.w + g.x] = v;
+        let x = s.z + 4u * g.x;
+        let n = grid_count(v, x, s.y);
+        if n != 0u {
+            atomicAdd(&grid[(s.y / 4u) * params.cols + x / 4u], n);
+        }
+    }
+}
+
+// Bytes of `v` at or above the threshold whose pixels x..x+3 (row y) are
+// outside the excluded rectangle.
+fn grid_count(v: u32, x: u32, y: u32) -> u32 {
+    let t = params.threshold;
+    let row_out = (y < params.ex_y0) | (y >= params.ex_y1);
+    var n = 0u;
+    for (var b = 0u; b < 4u; b++) {
+        let xb = x + b;
+        let counted = row_out | (xb < params.ex_x0) | (xb >= params.ex_x1);
+        n += select(0u, 1u, counted & (((v >> (8u * b)) & 0xffu) >= t));
+    }
+    return n;
 }
 
 // ---------------------------------------------------------------- histogram

@@ -17,7 +17,7 @@
 const WG: u32 = 64u;
 const TILE: i32 = 8;
 // Words per job in `jobs` and in `results`.
-const JOB_WORDS: u32 = 8u;
+const JOB_WORDS: u32 = 12u;
 const RESULT_WORDS: u32 = 24u;
 // Words of one invocation's partial moments: 6 x (lo, hi).
 const ACC: u32 = 12u;
@@ -34,7 +34,9 @@ struct Params {
 // Per job: x, y, w, h (the start window, may be outside the image), max_iter
 // (0: moments of the clipped window only), eps2 (stop when dx^2 + dy^2 <
 // eps2), tolerance (CamShift grows the final window by this on each side
-// before the last moments; 0 for meanShift), unused.
+// before the last moments; 0 for meanShift), unused, then a rectangle of
+// `prob` the job reads as zero: x0, y0, x1, y1 (empty: none), e.g. the face
+// for a hand, as if the caller had cleared it.
 @group(0) @binding(2) var<storage, read> jobs: array<u32>;
 // Per job: [0..4) meanShift window x, y, w, h; [4] iterations; [5..8) 0;
 // [8..12) the window of the moments; [12..24) m00, m10, m01, m20, m02, m11
@@ -44,6 +46,8 @@ struct Params {
 var<workgroup> red: array<u32, 768>; // WG * ACC
 var<workgroup> wg_win: vec4<i32>;
 var<workgroup> wg_done: u32;
+// The job's excluded rectangle (x0, y0, x1, y1), the same for the whole workgroup.
+var<private> excluded: vec4<i32>;
 
 fn add64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
     let lo = a.x + b.x;
@@ -71,9 +75,15 @@ fn neg64(a: vec2<u32>) -> vec2<u32> {
     return add64(vec2<u32>(~a.x, ~a.y), vec2<u32>(1u, 0u));
 }
 
-fn pixel(i: i32) -> u32 {
-    let u = u32(i);
-    return (prob[u >> 2u] >> (8u * (u & 3u))) & 0xffu;
+// Bytes [k, k + 4) of the stream whose words are a, b, for a byte offset
+// k < 4 given as the bit shift s = 8 k.
+fn funnel(a: u32, b: u32, s: u32) -> u32 {
+    return select((a >> s) | (b << (32u - s)), a, s == 0u);
+}
+
+// Bytes of `v` kept by the low 4 bits of `keep` (bit u: byte u).
+fn keep_bytes(v: u32, keep: u32) -> u32 {
+    return v & ((((keep & 0xfu) * 0x00204081u) & 0x01010101u) * 0xffu);
 }
 
 // OpenCV's Rect intersection with the image; empty -> all zero.
@@ -112,18 +122,40 @@ fn accumulate(win: vec4<i32>, lid: u32) {
         var t20 = 0u;
         var t02 = 0u;
         var t11 = 0u;
-        for (var v = 0; v < th; v++) {
-            let base = (win.y + y0 + v) * params.width + win.x + x0;
-            var r0 = 0u;
-            var r1 = 0u;
-            var r2 = 0u;
-            for (var u = 0; u < tw; u++) {
-                let p = pixel(base + u);
-                let uu = u32(u);
-                r0 += p;
-                r1 += p * uu;
-                r2 += p * uu * uu;
+        // The tile's pixels of a row: at most 8 bytes from 3 words, pixels
+        // past the tile or inside the excluded rectangle zeroed.
+        let gx = win.x + x0;
+        let row_keep = (1u << u32(tw)) - 1u;
+        var ex_keep = 0xffu;
+        for (var u = 0; u < 8; u++) {
+            let x = gx + u;
+            if x >= excluded.x && x < excluded.z {
+                ex_keep &= ~(1u << u32(u));
             }
+        }
+        for (var v = 0; v < th; v++) {
+            let y = win.y + y0 + v;
+            let base = u32(y * params.width + gx);
+            let w0 = base >> 2u;
+            let s = 8u * (base & 3u);
+            let a = prob[w0];
+            let b = prob[w0 + 1u];
+            let c = prob[w0 + 2u];
+            let keep = row_keep & select(0xffu, ex_keep, (y >= excluded.y) & (y < excluded.w));
+            let lo = keep_bytes(funnel(a, b, s), keep);
+            let hi = keep_bytes(funnel(b, c, s), keep >> 4u);
+            // Pixel u of the row is byte u % 4 of lo (u < 4) or hi.
+            let p0 = lo & 0xffu;
+            let p1 = (lo >> 8u) & 0xffu;
+            let p2 = (lo >> 16u) & 0xffu;
+            let p3 = lo >> 24u;
+            let p4 = hi & 0xffu;
+            let p5 = (hi >> 8u) & 0xffu;
+            let p6 = (hi >> 16u) & 0xffu;
+            let p7 = hi >> 24u;
+            let r0 = p0 + p1 + p2 + p3 + p4 + p5 + p6 + p7;
+            let r1 = p1 + 2u * p2 + 3u * p3 + 4u * p4 + 5u * p5 + 6u * p6 + 7u * p7;
+            let r2 = p1 + 4u * p2 + 9u * p3 + 16u * p4 + 25u * p5 + 36u * p6 + 49u * p7;
             let vv = u32(v);
             t00 += r0;
             t10 += r1;
@@ -222,6 +254,7 @@ fn camshift(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_ind
     let max_iter = jobs[jb + 4u];
     let eps2 = i32(jobs[jb + 5u]);
     let tolerance = i32(jobs[jb + 6u]);
+    excluded = vec4<i32>(i32(jobs[jb + 8u]), i32(jobs[jb + 9u]), i32(jobs[jb + 10u]), i32(jobs[jb + 11u]));
     // OpenCV: window = window & image; the step uses this window's size.
     let first = clip(start);
     var iters = 0u;

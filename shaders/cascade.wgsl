@@ -666,7 +666,7 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     var v = vec4<u32>(0u);
     for (var k = 0u; k < 4u; k++) {
         let x = gx + k;
-        v[k] = select(0u, ii[row + min(x, l.stride - 1u)], x < l.stride && gy < l.ii_rows);
+        v[k] = select(0u, ii[row + min(x, l.stride - 1u)], (x < l.stride) & (gy < l.ii_rows));
     }
     tiles_out[(wid.y * params.n_tables + wid.z) * (TILE_WORDS / 4u) + q] = v;
 }

@@ -117,14 +117,14 @@ fn hsv_ok(r: i32, g: i32, b: i32) -> bool {
     var h = select(select(r - g + 4 * diff, b - r + 2 * diff, v == g), g - b, v == r);
     h = (h * hdiv + (1 << (HSV_SHIFT - 1u))) >> HSV_SHIFT;
     h = h + select(0, 180, h < 0);
-    return in_box(h, p.h_lo, p.h_span) && in_box(s, p.s_lo, p.s_span) && in_box(v, p.v_lo, p.v_span);
+    return in_box(h, p.h_lo, p.h_span) & in_box(s, p.s_lo, p.s_span) & in_box(v, p.v_lo, p.v_span);
 }
 
 fn skin_ok(r: i32, g: i32, b: i32) -> bool {
     let y = (r * R2Y + g * G2Y + b * B2Y + (1 << (SHIFT - 1u))) >> SHIFT;
     let cr = (r - y) * YCRI + CRCB_BIAS;
     let cb = (b - y) * YCBI + CRCB_BIAS;
-    return in_box(y, p.y_lo, p.y_span) && in_box(cr, p.cr_lo, p.cr_span) && in_box(cb, p.cb_lo, p.cb_span);
+    return in_box(y, p.y_lo, p.y_span) & in_box(cr, p.cr_lo, p.cr_span) & in_box(cb, p.cb_lo, p.cb_span);
 }
 
 // `hsv` is a literal at every call (one entry point each, see skin_color):
@@ -137,7 +137,7 @@ fn pixel_bit(r: u32, g: u32, b: u32, i: u32, hsv: bool) -> u32 {
     let bi = i32(b);
     var ok = skin_ok(ri, gi, bi);
     if (hsv) {
-        ok = ok && hsv_ok(ri, gi, bi);
+        ok = ok & hsv_ok(ri, gi, bi);
     }
     return select(0u, 1u << i, ok);
 }
@@ -302,11 +302,11 @@ fn skin_morph(@builtin(workgroup_id) wg: vec3<u32>, @builtin(num_workgroups) nwg
         // Erode row r - 1 (column then row pass); dilate-neutral (0) outside.
         var e4 = erode_row(r0 & r1 & r2);
         let re = r - 1;
-        e4 = select(zeros, e4 & inside, re >= 0 && re < i32(p.height));
+        e4 = select(zeros, e4 & inside, (re >= 0) & (re < i32(p.height)));
         // Dilate5 row r - 3; erode-neutral (1) outside.
         var d2 = dilate5_row(e0 | e1 | e2 | e3 | e4);
         let rd = r - 3;
-        d2 = select(ones, d2 | outside, rd >= 0 && rd < i32(p.height));
+        d2 = select(ones, d2 | outside, (rd >= 0) & (rd < i32(p.height)));
         // Erode row r - 4: the output.
         let f = d0 & d1 & d2;
         let out = f.x & ((f.x << 1u) | (f.y >> 31u)) & ((f.x >> 1u) | (f.y << 31u)) & in_a;

@@ -21,6 +21,7 @@
 use wgpu::util::DeviceExt;
 
 use crate::camshift::Window;
+use crate::cells::Cells;
 use crate::{Gpu, GpuError, GpuFrame};
 
 /// The WGSL source (`shaders/backproject.wgsl`).
@@ -366,7 +367,12 @@ struct Params {
     rw: u32,
     rh: u32,
     groups_x: u32,
-    _pad: u32,
+    /// The grid of `back_project_bits_grid`: threshold, columns, excluded
+    /// rectangle (x0, y0, x1, y1).
+    threshold: u32,
+    cols: u32,
+    excluded: [u32; 4],
+    _pad: [u32; 3],
 }
 
 /// A 2-D dispatch of `invocations` in workgroups of [`WORKGROUP`].
@@ -383,6 +389,7 @@ pub struct BackProjector {
     model: Option<HsModel>,
     project: wgpu::ComputePipeline,
     project_bits: wgpu::ComputePipeline,
+    project_bits_grid: wgpu::ComputePipeline,
     histogram: wgpu::ComputePipeline,
     tables: wgpu::Buffer,
     project_params: wgpu::Buffer,
@@ -436,6 +443,7 @@ impl BackProjector {
         let module = gpu.shader("backproject.wgsl", &space.shader()?)?;
         let project = gpu.compute_pipeline("backproject", &module, "back_project")?;
         let project_bits = gpu.compute_pipeline("backproject bits", &module, "back_project_bits")?;
+        let project_bits_grid = gpu.compute_pipeline("backproject bits grid", &module, "back_project_bits_grid")?;
         let histogram = gpu.compute_pipeline("backproject", &module, "histogram")?;
         let dev = gpu.device();
         let mut words = vec![0u32; TABLE_WORDS as usize];
@@ -473,6 +481,7 @@ impl BackProjector {
             model: None,
             project,
             project_bits,
+            project_bits_grid,
             histogram,
             tables,
             project_params: uniform("backproject params"),
@@ -551,7 +560,7 @@ impl BackProjector {
             rw: r.width as u32,
             rh: r.height as u32,
             groups_x: gx,
-            _pad: 0,
+            ..Params::default()
         };
         gpu.scoped(|| {
             gpu.queue().write_buffer(&self.hist_params, 0, bytemuck::bytes_of(&p));
@@ -670,6 +679,52 @@ impl BackProjector {
         bits: &wgpu::Buffer,
         out: &BackProjection,
     ) -> Result<(), GpuError> {
+        self.record_bits(gpu, encoder, frame, bits, out, None)
+    }
+
+    /// [`BackProjector::encode_bits`], and in the same pass the occupancy
+    /// grid of `out` into `grid` (cells of 4 pixels; read it back with
+    /// [`Cells::read`]) with the pixels of `excluded` not counted: the grid
+    /// that [`Cells::encode`] gives of a copy of `out` with `excluded`
+    /// cleared, without the copy and without reading the frame again.
+    pub fn encode_bits_grid(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &GpuFrame,
+        bits: &wgpu::Buffer,
+        out: &BackProjection,
+        grid: &Cells,
+        excluded: Option<Window>,
+    ) -> Result<(), GpuError> {
+        let s = grid.shape();
+        if (s.width, s.height, s.cell) != (frame.width(), frame.height(), 4) {
+            return Err(GpuError::Input {
+                kernel: "backproject",
+                reason: format!(
+                    "a grid of {}x{} with cells of {} for a {}x{} frame (want the frame's size and cells of 4)",
+                    s.width,
+                    s.height,
+                    s.cell,
+                    frame.width(),
+                    frame.height()
+                ),
+            });
+        }
+        self.record_bits(gpu, encoder, frame, bits, out, Some((grid, excluded)))?;
+        grid.encode_readback(encoder);
+        Ok(())
+    }
+
+    fn record_bits(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &GpuFrame,
+        bits: &wgpu::Buffer,
+        out: &BackProjection,
+        grid: Option<(&Cells, Option<Window>)>,
+    ) -> Result<(), GpuError> {
         let (w, h) = (frame.width(), frame.height());
         let fail = |reason: String| Err(GpuError::Input { kernel: "backproject", reason });
         self.check_projection(frame, out)?;
@@ -681,7 +736,7 @@ impl BackProjector {
             return fail(format!("bit mask of {} bytes for a {w}x{h} frame (want {})", bits.size(), words * 4));
         }
         let (gx, gy) = dispatch_2d(words);
-        let p = Params {
+        let mut p = Params {
             pixels: w * h,
             width: w,
             smin: u32::from(self.params.smin),
@@ -691,18 +746,30 @@ impl BackProjector {
             groups_x: gx,
             ..Params::default()
         };
+        if let Some((cells, excluded)) = grid {
+            p.threshold = u32::from(cells.threshold());
+            p.cols = cells.shape().cols;
+            let e = excluded.map_or(Window::default(), |e| e.clip(w, h));
+            p.excluded = [e.x as u32, e.y as u32, (e.x + e.width) as u32, (e.y + e.height) as u32];
+        }
         gpu.queue().write_buffer(&self.bits_params, 0, bytemuck::bytes_of(&p));
-        let pipeline = &self.project_bits;
+        let pipeline = if grid.is_some() { &self.project_bits_grid } else { &self.project_bits };
+        let mut entries = vec![
+            entry(0, &self.bits_params),
+            frame_entry(1, frame),
+            entry(3, &self.tables),
+            entry(4, out.buffer()),
+            entry(6, bits),
+        ];
+        if let Some((cells, _)) = grid {
+            entries.push(entry(7, cells.buffer()));
+            encoder.clear_buffer(cells.buffer(), 0, None);
+        }
+        // Auto layouts differ per pipeline: bind with the one that runs.
         let bind = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("backproject bits"),
             layout: &pipeline.get_bind_group_layout(0),
-            entries: &[
-                entry(0, &self.bits_params),
-                frame_entry(1, frame),
-                entry(3, &self.tables),
-                entry(4, out.buffer()),
-                entry(6, bits),
-            ],
+            entries: &entries,
         });
         encoder.clear_buffer(out.buffer(), 0, None);
         let mut pass =

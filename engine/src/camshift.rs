@@ -25,7 +25,7 @@ use crate::{Gpu, GpuError};
 /// The WGSL source (`shaders/camshift.wgsl`).
 pub const SHADER: &str = include_str!("../../shaders/camshift.wgsl");
 /// Words per job in the job buffer (the shader's `JOB_WORDS`).
-pub const JOB_WORDS: usize = 8;
+pub const JOB_WORDS: usize = 12;
 /// Words per job in the result buffer (the shader's `RESULT_WORDS`).
 pub const RESULT_WORDS: usize = 24;
 /// Largest frame side the exact 64-bit moments allow (tile offsets < 2^12).
@@ -144,13 +144,28 @@ pub enum Job {
 }
 
 impl Job {
-    fn words(&self) -> [u32; JOB_WORDS] {
+    /// The job's words, with `excluded` (clipped to the frame) read as zero.
+    fn words(&self, excluded: Option<Window>, width: u32, height: u32) -> [u32; JOB_WORDS] {
         let (w, iters, eps2, tol) = match *self {
             Job::Moments(w) => (w, 0, 0, 0),
             Job::MeanShift(w, c) => (w, c.iterations(), c.eps2(), 0),
             Job::CamShift(w, c) => (w, c.iterations(), c.eps2(), CAMSHIFT_TOLERANCE as u32),
         };
-        [w.x as u32, w.y as u32, w.width as u32, w.height as u32, iters, eps2, tol, 0]
+        let e = excluded.map_or(Window::default(), |e| e.clip(width, height));
+        [
+            w.x as u32,
+            w.y as u32,
+            w.width as u32,
+            w.height as u32,
+            iters,
+            eps2,
+            tol,
+            0,
+            e.x as u32,
+            e.y as u32,
+            (e.x + e.width) as u32,
+            (e.y + e.height) as u32,
+        ]
     }
 
     fn window(&self) -> Window {
@@ -450,6 +465,28 @@ impl CamShift {
         prob: &BackProjection,
         jobs: &[Job],
     ) -> Result<(), GpuError> {
+        self.encode_excluding(gpu, encoder, prob, jobs, &[])
+    }
+
+    /// [`CamShift::encode`] where job `i` reads `excluded[i]` (when given)
+    /// as zero: the same outputs as the jobs on a copy of `prob` with that
+    /// rectangle cleared (`cells::cpu::clear_rects`), without the copy; e.g.
+    /// the hands' CAMshift with the face masked out. `excluded` holds one
+    /// entry per job, or none.
+    pub fn encode_excluding(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        prob: &BackProjection,
+        jobs: &[Job],
+        excluded: &[Option<Window>],
+    ) -> Result<(), GpuError> {
+        if !excluded.is_empty() && excluded.len() != jobs.len() {
+            return Err(GpuError::Input {
+                kernel: "camshift",
+                reason: format!("{} excluded rectangles for {} jobs (want one per job, or none)", excluded.len(), jobs.len()),
+            });
+        }
         if jobs.is_empty() || jobs.len() > self.capacity {
             return Err(GpuError::Input {
                 kernel: "camshift",
@@ -471,7 +508,9 @@ impl CamShift {
                 });
             }
         }
-        let words: Vec<u32> = jobs.iter().flat_map(Job::words).collect();
+        let (w, h) = (prob.width(), prob.height());
+        let words: Vec<u32> =
+            jobs.iter().enumerate().flat_map(|(i, j)| j.words(excluded.get(i).copied().flatten(), w, h)).collect();
         let p = Params { width: prob.width() as i32, height: prob.height() as i32, jobs: jobs.len() as u32, _pad: 0 };
         gpu.queue().write_buffer(&self.params, 0, bytemuck::bytes_of(&p));
         gpu.queue().write_buffer(&self.jobs, 0, bytemuck::cast_slice(&words));

@@ -234,6 +234,7 @@ pub struct Cells {
     out: wgpu::Buffer,
     staging: wgpu::Buffer,
     shape: GridShape,
+    threshold: u8,
 }
 
 impl Cells {
@@ -269,11 +270,28 @@ impl Cells {
             usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        Ok(Self { pipeline, pipeline_bits, params, out, staging, shape })
+        Ok(Self { pipeline, pipeline_bits, params, out, staging, shape, threshold })
     }
 
     pub fn shape(&self) -> GridShape {
         self.shape
+    }
+
+    /// The value a pixel must reach to count.
+    pub fn threshold(&self) -> u8 {
+        self.threshold
+    }
+
+    /// The grid's storage buffer (`shape().len()` u32 counts, row-major), for
+    /// kernels that count into it (`BackProjector::encode_bits_grid`).
+    pub fn buffer(&self) -> &wgpu::Buffer {
+        &self.out
+    }
+
+    /// Records the copy of the grid to the readback buffer, after a kernel
+    /// that counted into [`Cells::buffer`]; then [`Cells::read`].
+    pub fn encode_readback(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.copy_buffer_to_buffer(&self.out, 0, &self.staging, 0, (self.shape.len() * 4) as u64);
     }
 
     /// Records the count over `image` (packed bytes, at least

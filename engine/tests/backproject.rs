@@ -5,6 +5,7 @@
 
 use marionette_engine::backproject::{cpu as bp, BackProjection, BackProjector, HistParams, HsModel, TableSpace};
 use marionette_engine::camshift::{cpu as cs, CamShift, Criteria, Job, Window};
+use marionette_engine::cells::{cpu as cells_cpu, Cells, GridShape};
 use marionette_engine::testing::{shared_dir, test_gpu};
 use marionette_engine::{Gpu, GpuFrame};
 use rand::{Rng, SeedableRng};
@@ -235,6 +236,59 @@ fn gpu_moments_and_camshift_are_the_cpu_twin_on_random_images() {
     }
 }
 
+/// Jobs with an excluded rectangle equal the CPU twin on a copy of the
+/// back-projection with that rectangle cleared, for rectangles inside,
+/// across and outside the windows and the frame.
+#[test]
+fn excluded_rectangles_read_as_cleared() {
+    let Some(gpu) = test_gpu() else { return };
+    let mut rng = ChaCha8Rng::seed_from_u64(12);
+    let kernel = CamShift::new(gpu, 16).unwrap();
+    for &(w, h) in &[(97u32, 61u32), (160, 120), (13, 9)] {
+        let prob: Vec<u8> = (0..w * h).map(|_| if rng.random_bool(0.3) { rng.random_range(100..=255) } else { rng.random_range(0..30) }).collect();
+        let out = upload_prob(gpu, &prob, w, h);
+        let mut jobs = Vec::new();
+        let mut excluded = Vec::new();
+        for k in 0..16 {
+            let win = Window::new(
+                rng.random_range(-10..w as i32),
+                rng.random_range(-10..h as i32),
+                rng.random_range(1..w as i32),
+                rng.random_range(1..h as i32),
+            );
+            let c = Criteria { max_iter: rng.random_range(1..12), epsilon: rng.random_range(0.0..2.0) };
+            jobs.push(match k % 3 {
+                0 => Job::Moments(win),
+                1 => Job::MeanShift(win, c),
+                _ => Job::CamShift(win, c),
+            });
+            excluded.push((k % 4 != 3).then(|| {
+                Window::new(
+                    rng.random_range(-20..w as i32 + 5),
+                    rng.random_range(-20..h as i32 + 5),
+                    rng.random_range(0..w as i32),
+                    rng.random_range(0..h as i32),
+                )
+            }));
+        }
+        let mut enc = gpu.device().create_command_encoder(&Default::default());
+        kernel.encode_excluding(gpu, &mut enc, &out, &jobs, &excluded).unwrap();
+        gpu.queue().submit(Some(enc.finish()));
+        let got = kernel.read(gpu, &out, &jobs).unwrap();
+        for ((job, ex), g) in jobs.iter().zip(&excluded).zip(&got) {
+            let mut cleared = prob.clone();
+            if let Some(e) = ex {
+                marionette_engine::cells::cpu::clear_rects(&mut cleared, w, &[[e.x, e.y, e.width, e.height]]);
+            }
+            assert_eq!(*g, cs::run_job(&cleared, w, h, job).unwrap(), "job {job:?} excluding {ex:?} on {w}x{h}");
+        }
+    }
+    let mut enc = gpu.device().create_command_encoder(&Default::default());
+    let out = upload_prob(gpu, &[0; 16], 4, 4);
+    let err = kernel.encode_excluding(gpu, &mut enc, &out, &[Job::Moments(Window::new(0, 0, 4, 4))], &[None, None]);
+    assert!(err.is_err(), "one excluded rectangle per job, or none");
+}
+
 /// A skin-coloured filled ellipse on a blue-grey background.
 fn draw_ellipse(w: u32, h: u32, c: [f64; 2], axes: [f64; 2], angle_deg: f64) -> Vec<u8> {
     let (s, co) = angle_deg.to_radians().sin_cos();
@@ -336,6 +390,30 @@ fn the_bit_mask_path_is_the_byte_mask_path() {
         let want = bp::back_project(&rgb, w, h, &model, Some(&mask)).unwrap();
         assert_eq!(got, want, "{w}x{h}");
         assert!(want.iter().any(|&p| p > 0), "{w}x{h}: something is back-projected");
+        // With the occupancy grid in the same pass: the grid of a copy with
+        // the excluded rectangle cleared, for no rectangle, one inside and
+        // one across the frame's corner.
+        let shape = GridShape::new(w, h, 4).unwrap();
+        let grid = Cells::new(gpu, shape, 32).unwrap();
+        let inside = Window::new(w as i32 / 4, h as i32 / 4, w as i32 / 2 + 1, h as i32 / 2 + 1);
+        for excluded in [None, Some(inside), Some(Window::new(-3, h as i32 - 2, 9, 7))] {
+            proj.run(gpu, &frame, None, &out).unwrap();
+            let mut enc = gpu.device().create_command_encoder(&Default::default());
+            proj.encode_bits_grid(gpu, &mut enc, &frame, &bits_buf, &out, &grid, excluded).unwrap();
+            gpu.queue().submit(Some(enc.finish()));
+            let counts = grid.read(gpu).unwrap();
+            assert_eq!(out.read(gpu).unwrap(), want, "{w}x{h} with the grid");
+            let mut cleared = want.clone();
+            if let Some(e) = excluded {
+                cells_cpu::clear_rects(&mut cleared, w, &[[e.x, e.y, e.width, e.height]]);
+            }
+            let mut expect = vec![0; shape.len()];
+            cells_cpu::count_cells(&cleared, shape, 32, &mut expect).unwrap();
+            assert_eq!(counts, expect, "{w}x{h} grid excluding {excluded:?}");
+        }
+        let coarse = Cells::new(gpu, GridShape::new(w, h, 8).unwrap(), 32).unwrap();
+        let mut enc = gpu.device().create_command_encoder(&Default::default());
+        assert!(proj.encode_bits_grid(gpu, &mut enc, &frame, &bits_buf, &out, &coarse, None).is_err(), "cells of 4 only");
     }
     // Widths that are not a multiple of 4 are refused with a reason.
     let frame = GpuFrame::new(gpu, 6, 2).unwrap();

@@ -171,8 +171,8 @@ pub struct GpuPerception {
     masked: BackProjection,
     rect_mask: RectMask,
     cells: Cells,
-    head_shift: CamShift,
-    hand_shift: CamShift,
+    /// CAMshift of the head and both hands, one dispatch.
+    shift: CamShift,
     faces: Box<dyn FaceFinder>,
     /// The skin mask read back for the face finder (only when it runs).
     skin_cpu: Option<Vec<u8>>,
@@ -201,8 +201,7 @@ impl GpuPerception {
             masked: BackProjection::new(gpu, width, height)?,
             rect_mask: RectMask::new(gpu, width, height)?,
             cells: Cells::new(gpu, GridShape::new(width, height, CELL)?, GRID_THRESHOLD)?,
-            head_shift: CamShift::new(gpu, 1)?,
-            hand_shift: CamShift::new(gpu, 2)?,
+            shift: CamShift::new(gpu, 3)?,
             faces,
             skin_cpu: None,
         })
@@ -278,34 +277,37 @@ impl Perception for GpuPerception {
         let gpu = &self.gpu;
         let (head_jobs, hand_jobs) = face_jobs(request, criteria);
         let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
+        let jobs: Vec<Job> = head_jobs.iter().chain(&hand_jobs).copied().collect();
+        let excluded: Vec<Option<Rect>> =
+            head_jobs.iter().map(|_| None).chain(hand_jobs.iter().map(|_| request.face_mask)).collect();
         gpu.scoped(|| -> Result<(), HostError> {
             let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some("track measure") });
             let slot = &self.slots[self.current];
             // Under the skin bits where the width allows (most of a frame has
-            // no skin and costs one read a 32-pixel segment), else the bytes;
-            // the grid then counts only where a skin bit is set.
+            // no skin and costs one read a 32-pixel segment), with the grid
+            // counted in the same pass; else the bytes, and the grid of a
+            // copy with the face cleared.
             let bits = slot.skin_mask.mask_bits();
             if self.width.is_multiple_of(4) {
-                self.projector.encode_bits(gpu, &mut enc, &slot.frame_gpu, bits, &self.prob)?;
-                self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
-                self.cells.encode_bits(gpu, &mut enc, self.masked.buffer(), bits)?;
+                self.projector.encode_bits_grid(gpu, &mut enc, &slot.frame_gpu, bits, &self.prob, &self.cells, request.face_mask)?;
             } else {
                 self.projector.encode(gpu, &mut enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
                 self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
                 self.cells.encode(gpu, &mut enc, self.masked.buffer())?;
             }
-            if !head_jobs.is_empty() {
-                self.head_shift.encode(gpu, &mut enc, &self.prob, &head_jobs)?;
-            }
-            if !hand_jobs.is_empty() {
-                self.hand_shift.encode(gpu, &mut enc, &self.masked, &hand_jobs)?;
+            // All parts in one dispatch (a workgroup each), on the
+            // back-projection; the hands read the face as cleared, as the
+            // grid counts it.
+            if !jobs.is_empty() {
+                self.shift.encode_excluding(gpu, &mut enc, &self.prob, &jobs, &excluded)?;
             }
             gpu.queue().submit(Some(enc.finish()));
             Ok(())
         })??;
         let counts = self.cells.read(gpu)?;
-        let head = if head_jobs.is_empty() { Vec::new() } else { self.head_shift.read(gpu, &self.prob, &head_jobs)? };
-        let hands = if hand_jobs.is_empty() { Vec::new() } else { self.hand_shift.read(gpu, &self.masked, &hand_jobs)? };
+        let mut parts = if jobs.is_empty() { Vec::new() } else { self.shift.read(gpu, &self.prob, &jobs)? };
+        let hands = parts.split_off(head_jobs.len());
+        let head = parts;
         let shape = self.cells.shape();
         let grid = Grid { cell: CELL, cols: shape.cols, rows: shape.rows, counts };
         // The next frame goes up, and its skin mask runs, while the host
