@@ -199,12 +199,12 @@ fn sub64(a: vec2<u32>, b: vec2<u32>) -> vec2<u32> {
 fn ge64s(a: vec2<u32>, b: vec2<u32>) -> bool {
     let ah = bitcast<i32>(a.y);
     let bh = bitcast<i32>(b.y);
-    return ah > bh || (ah == bh && a.x >= b.x);
+    return (ah > bh) | ((ah == bh) & (a.x >= b.x));
 }
 
 // Unsigned 64-bit a <= b.
 fn le64u(a: vec2<u32>, b: vec2<u32>) -> bool {
-    return a.y < b.y || (a.y == b.y && a.x <= b.x);
+    return (a.y < b.y) | ((a.y == b.y) & (a.x <= b.x));
 }
 
 // Bit length of the 128-bit product a * b (a, b < 2^64).
@@ -483,7 +483,7 @@ fn skin_ok(l: Layer, x: u32, y: u32) -> bool {
     let p0 = u32(y0) * stride + u32(x0);
     let p2 = p0 + u32(h) * stride;
     let n = skin_ii[p0] - skin_ii[p0 + u32(w)] - skin_ii[p2] + skin_ii[p2 + u32(w)];
-    return w > 0 && h > 0 && le64u(mul_wide(params.skin_min, u32(w * h)), mul_wide(n, 256u));
+    return (w > 0) & (h > 0) & le64u(mul_wide(params.skin_min, u32(w * h)), mul_wide(n, 256u));
 }
 
 // A grid window: its layer and its origin in the layer.
@@ -582,10 +582,10 @@ fn scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
     var visited = true;
     for (var c = 0u; c < l.cols; c++) {
         let f = flags[sr.start + c];
-        if visited && f >= 2u {
+        if visited & (f >= 2u) {
             append(sr.k, c * l.ystep, sr.y, f);
         }
-        visited = !(visited && f == 1u);
+        visited = !(visited & (f == 1u));
     }
 }
 
@@ -738,7 +738,7 @@ fn tile_scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     var visited = true;
     for (var c = 0u; c < l.cols; c++) {
         let f = flags[sr.start + c];
-        if visited && f >= 2u {
+        if visited & (f >= 2u) {
             let t = trow + c / gc;
             let at = atomicAdd(&tile_counts.n[t], 1u);
             let info = tile_table[t];
@@ -746,7 +746,7 @@ fn tile_scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
                 list_out.item[info.list_base + at] = vec2<u32>(sr.k | ((c * l.ystep) << 8u) | (sr.y << 20u), f);
             }
         }
-        visited = !(visited && f == 1u);
+        visited = !(visited & (f == 1u));
     }
 }
 

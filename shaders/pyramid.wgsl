@@ -71,7 +71,18 @@ fn frame_word(i: u32) -> u32 {
     let c = i & 3u;
     return select(select(q.x, q.y, c == 1u), select(q.z, q.w, c == 3u), c >= 2u);
 }
-@group(0) @binding(2) var<storage, read_write> gray: array<u32>;
+// The gray frame, word w (pixels 4w .. 4w + 3) at texel (w % 2^GRAY_ROW_LOG2,
+// w / 2^GRAY_ROW_LOG2) of an R32Uint texture (engine/src/pyramid.rs
+// GRAY_ROW_LOG2): written by to_gray as a storage texture, read by resize as
+// a sampled one (on llvmpipe a texel fetch costs about a third of a storage
+// load, and resize reads four gray bytes an output pixel).
+@group(0) @binding(2) var gray_out: texture_storage_2d<r32uint, write>;
+@group(0) @binding(7) var gray: texture_2d<u32>;
+const GRAY_ROW_LOG2: u32 = 11u;
+
+fn gray_texel(w: u32) -> vec2<u32> {
+    return vec2<u32>(w & ((1u << GRAY_ROW_LOG2) - 1u), w >> GRAY_ROW_LOG2);
+}
 // A uniform buffer (at most 255 levels, engine/src/pyramid.rs pads it): on
 // llvmpipe a uniform read is a gather, a storage read a per-lane loop.
 @group(0) @binding(3) var<uniform> table: array<Level, 255>;
@@ -127,11 +138,11 @@ fn to_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroup
     // The last word of a frame whose pixel count is not a multiple of 4: zero past the end.
     let valid = min(n - 4u * i, 4u);
     word &= select(0xffffffffu, (1u << (8u * valid)) - 1u, valid < 4u);
-    gray[i] = word;
+    textureStore(gray_out, gray_texel(i), vec4<u32>(word, 0u, 0u, 0u));
 }
 
 fn gray_byte(i: u32) -> u32 {
-    return (gray[i >> 2u] >> (8u * (i & 3u))) & 0xffu;
+    return (textureLoad(gray, gray_texel(i >> 2u), 0).x >> (8u * (i & 3u))) & 0xffu;
 }
 
 // Horizontal pass of source row `r` at tap `t`, in 8.8 fixed point.

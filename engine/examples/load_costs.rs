@@ -1,11 +1,14 @@
 //! What one 32-bit load at a per-invocation address costs on the adapter,
-//! from a storage buffer, a uniform buffer and a texture, against an empty
-//! kernel: the cost model behind the engine's choice of buffers on CPU
-//! adapters (on llvmpipe a storage load is a per-lane loop, a uniform one a
-//! plain gather). `cargo run --release -p marionette-engine --example load_costs`
+//! from a storage buffer, a uniform buffer and a texture (one word or four a
+//! texel), against an empty kernel: the cost model behind the engine's
+//! choice of buffers on CPU adapters (on llvmpipe a storage load is a
+//! per-lane loop, a uniform one a plain gather). Then what a branch costs:
+//! a heavy block that 7 of 8 batches of 8 lanes skip, or that 7 of 8 lanes
+//! of every batch skip, against every lane running it.
+//! `cargo run --release -p marionette-engine --example load_costs`
 //!
-//! Each kernel runs 2^18 invocations doing 8 loads (or nothing); the figure
-//! is (median wall time - the empty kernel's) / (invocations * 8).
+//! Each load kernel runs 2^18 invocations doing 8 loads (or nothing); the
+//! figure is (median wall time - the empty kernel's) / (invocations * 8).
 
 use marionette_engine::{Gpu, wgpu};
 use wgpu::util::DeviceExt;
@@ -15,6 +18,7 @@ const SRC: &str = r#"
 @group(0) @binding(1) var<storage, read> data: array<u32>;
 @group(0) @binding(2) var<uniform> ubo: array<vec4<u32>, 1024>;
 @group(0) @binding(3) var tex: texture_2d<u32>;
+@group(0) @binding(4) var tex4: texture_2d<u32>;
 
 fn addr(i: u32, k: u32) -> u32 {
     return i * 37u + k * 1031u;
@@ -47,6 +51,42 @@ fn from_texture(@builtin(global_invocation_id) g: vec3<u32>) {
         acc += textureLoad(tex, vec2<u32>(a & 1023u, (a >> 10u) & 1023u), 0).x;
     }
     out[g.x] = acc;
+}
+
+@compute @workgroup_size(64)
+fn from_texture4(@builtin(global_invocation_id) g: vec3<u32>) {
+    var acc = 0u;
+    for (var k = 0u; k < 8u; k++) {
+        let a = addr(g.x, k);
+        let v = textureLoad(tex4, vec2<u32>(a & 1023u, (a >> 10u) & 255u), 0);
+        acc += v.x ^ v.y ^ v.z ^ v.w;
+    }
+    out[g.x] = acc;
+}
+
+fn heavy(i: u32) -> u32 {
+    var acc = i;
+    for (var k = 0u; k < 64u; k++) { acc = (acc * 1664525u + 1013904223u) ^ (acc >> 7u); }
+    return acc;
+}
+
+@compute @workgroup_size(64)
+fn branch_all(@builtin(global_invocation_id) g: vec3<u32>) {
+    out[g.x] = heavy(g.x);
+}
+
+@compute @workgroup_size(64)
+fn branch_batches(@builtin(global_invocation_id) g: vec3<u32>) {
+    var v = g.x;
+    if (g.x / 8u) % 8u == 0u { v = heavy(g.x); }
+    out[g.x] = v;
+}
+
+@compute @workgroup_size(64)
+fn branch_lanes(@builtin(global_invocation_id) g: vec3<u32>) {
+    var v = g.x;
+    if g.x % 8u == 0u { v = heavy(g.x); }
+    out[g.x] = v;
 }
 "#;
 
@@ -85,6 +125,22 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bytemuck::cast_slice(&data),
     );
     let view = texture.create_view(&Default::default());
+    let texture4 = dev.create_texture_with_data(
+        gpu.queue(),
+        &wgpu::TextureDescriptor {
+            label: None,
+            size: wgpu::Extent3d { width: 1024, height: 256, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Uint,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        },
+        wgpu::util::TextureDataOrder::LayerMajor,
+        bytemuck::cast_slice(&data),
+    );
+    let view4 = texture4.create_view(&Default::default());
     let out = dev.create_buffer(&wgpu::BufferDescriptor {
         label: None,
         size: u64::from(INVOCATIONS) * 4,
@@ -92,13 +148,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mapped_at_creation: false,
     });
     let mut empty_ms = 0.0;
-    for entry in ["empty", "from_storage", "from_uniform", "from_texture"] {
+    let mut all_ms = 0.0;
+    let kernels = ["empty", "from_storage", "from_uniform", "from_texture", "from_texture4", "branch_all", "branch_batches", "branch_lanes"];
+    for entry in kernels {
         let pipeline = gpu.compute_pipeline(entry, &module, entry)?;
         let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: out.as_entire_binding() }];
         match entry {
             "from_storage" => entries.push(wgpu::BindGroupEntry { binding: 1, resource: storage.as_entire_binding() }),
             "from_uniform" => entries.push(wgpu::BindGroupEntry { binding: 2, resource: uniform.as_entire_binding() }),
             "from_texture" => entries.push(wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) }),
+            "from_texture4" => entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&view4) }),
             _ => {}
         }
         let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
@@ -122,12 +181,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         times.sort_by(f64::total_cmp);
         let ms = times[times.len() / 2];
-        if entry == "empty" {
-            empty_ms = ms;
-            println!("{entry:14} {ms:8.3} ms");
-        } else {
-            let ns = (ms - empty_ms) * 1e6 / f64::from(INVOCATIONS) / 8.0;
-            println!("{entry:14} {ms:8.3} ms  {ns:.2} ns a load per invocation");
+        match entry {
+            "empty" => {
+                empty_ms = ms;
+                println!("{entry:14} {ms:8.3} ms");
+            }
+            "branch_all" => {
+                all_ms = ms;
+                println!("{entry:14} {ms:8.3} ms  every lane runs the block");
+            }
+            "branch_batches" | "branch_lanes" => {
+                let who = if entry == "branch_batches" { "1 batch of 8 in 8" } else { "1 lane in 8, every batch" };
+                println!("{entry:14} {ms:8.3} ms  {who} runs it: {:.0} % of branch_all", 100.0 * ms / all_ms);
+            }
+            _ => {
+                let ns = (ms - empty_ms) * 1e6 / f64::from(INVOCATIONS) / 8.0;
+                let what = if entry == "from_texture4" { "fetch of 4 words" } else { "load" };
+                println!("{entry:14} {ms:8.3} ms  {ns:.2} ns a {what} per invocation");
+            }
         }
     }
     Ok(())

@@ -233,7 +233,9 @@ pub struct Pyramid {
     levels: Vec<Level>,
     layout: Layout,
     tilted: bool,
-    gray: wgpu::Buffer,
+    /// The gray frame as an R32Uint texture, [`GRAY_TEXELS_PER_ROW`] words a row.
+    gray: wgpu::Texture,
+    gray_view: wgpu::TextureView,
     images: wgpu::Buffer,
     target: IntegralTarget,
     pipelines: Pipelines,
@@ -242,6 +244,37 @@ pub struct Pyramid {
     tilted_bg: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
     columns_bg: wgpu::BindGroup,
     pyr_params: wgpu::Buffer,
+}
+
+/// Words (of four gray pixels) in a row of the gray texture, as a power of
+/// two (`GRAY_ROW_LOG2` in shaders/pyramid.wgsl).
+pub const GRAY_ROW_LOG2: u32 = 11;
+/// Words in a row of the gray texture.
+pub const GRAY_TEXELS_PER_ROW: u32 = 1 << GRAY_ROW_LOG2;
+
+/// The gray frame's R32Uint texture: `to_gray` writes it as a storage
+/// texture, `resize` samples it.
+fn gray_texture(gpu: &Gpu, width: u32, height: u32) -> Result<(wgpu::Texture, wgpu::TextureView), GpuError> {
+    let words = (u64::from(width) * u64::from(height)).div_ceil(4);
+    let rows = words.div_ceil(u64::from(GRAY_TEXELS_PER_ROW)).max(1);
+    let max = gpu.device().limits().max_texture_dimension_2d;
+    if rows > u64::from(max) {
+        return Err(input(format!(
+            "a {width}x{height} gray frame needs a texture of {rows} rows of {GRAY_TEXELS_PER_ROW} texels; the adapter allows {max}"
+        )));
+    }
+    let texture = gpu.device().create_texture(&wgpu::TextureDescriptor {
+        label: Some("pyramid gray"),
+        size: wgpu::Extent3d { width: GRAY_TEXELS_PER_ROW, height: rows as u32, depth_or_array_layers: 1 },
+        mip_level_count: 1,
+        sample_count: 1,
+        dimension: wgpu::TextureDimension::D2,
+        format: wgpu::TextureFormat::R32Uint,
+        usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
+        view_formats: &[],
+    });
+    let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+    Ok((texture, view))
 }
 
 fn storage(gpu: &Gpu, label: &str, words: u64) -> Result<wgpu::Buffer, GpuError> {
@@ -322,7 +355,7 @@ impl Pyramid {
             tilted_main: gpu.compute_pipeline("integral", &im, "tilted_main")?,
             columns: gpu.compute_pipeline("integral", &im, "columns")?,
         };
-        let gray = storage(gpu, "pyramid gray", (u64::from(width) * u64::from(height)).div_ceil(4))?;
+        let (gray, gray_view) = gray_texture(gpu, width, height)?;
         let images = storage(gpu, "pyramid levels", u64::from(layout.level_words))?;
         let dev = gpu.device();
         let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
@@ -357,12 +390,15 @@ impl Pyramid {
         );
         let ii = &target.buffer;
         let (resize_bg, rows_bg, tilted_bg, columns_bg) = gpu.scoped(|| {
-            let resize_bg = bind(
-                gpu,
-                "pyramid resize",
-                &pipelines.resize,
-                &[(0, &pyr_params), (2, &gray), (3, &table), (4, &taps_buf), (5, &images), (6, &ytaps_buf)],
-            );
+            let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (5, &images), (6, &ytaps_buf)];
+            let mut entries: Vec<wgpu::BindGroupEntry<'_>> =
+                buffers.iter().map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() }).collect();
+            entries.push(wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&gray_view) });
+            let resize_bg = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("pyramid resize"),
+                layout: &pipelines.resize.get_bind_group_layout(0),
+                entries: &entries,
+            });
             let rows_bg =
                 bind(gpu, "integral rows", &pipelines.rows, &[(0, &int_params), (1, &table), (2, &images), (3, ii)]);
             let tilted_bg = tilted.then(|| {
@@ -383,6 +419,7 @@ impl Pyramid {
             layout,
             tilted,
             gray,
+            gray_view,
             images,
             target,
             pipelines,
@@ -443,7 +480,7 @@ impl Pyramid {
                 entries: &[
                     wgpu::BindGroupEntry { binding: 0, resource: self.pyr_params.as_entire_binding() },
                     wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(frame.view()) },
-                    wgpu::BindGroupEntry { binding: 2, resource: self.gray.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&self.gray_view) },
                 ],
             })
         })
@@ -520,7 +557,22 @@ impl Pyramid {
     /// Reads the gray frame back (tests, debugging).
     pub fn read_gray(&self, gpu: &Gpu) -> Result<Vec<u8>, GpuError> {
         let n = (self.width * self.height) as usize;
-        let bytes = gpu.read_buffer(&self.gray, 0, (n.div_ceil(4) * 4) as u64)?;
+        let size = self.gray.size();
+        let row_bytes = GRAY_TEXELS_PER_ROW * 4;
+        let buffer = storage(gpu, "pyramid gray readback", u64::from(size.height) * u64::from(GRAY_TEXELS_PER_ROW))?;
+        gpu.scoped(|| {
+            let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read gray") });
+            enc.copy_texture_to_buffer(
+                self.gray.as_image_copy(),
+                wgpu::TexelCopyBufferInfo {
+                    buffer: &buffer,
+                    layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes), rows_per_image: None },
+                },
+                size,
+            );
+            gpu.queue().submit(Some(enc.finish()));
+        })?;
+        let bytes = gpu.read_buffer(&buffer, 0, (n.div_ceil(4) * 4) as u64)?;
         Ok(bytes[..n].to_vec())
     }
 

@@ -46,4 +46,6 @@ fn frame_readers_share_the_frame_layout() {
     }
     let readers = marionette_engine::shaders::ALL.iter().filter(|(_, s)| s.contains("var frame: texture_2d<u32>;")).count();
     assert_eq!(readers, 3, "no other shader reads the frame");
+    let gray = format!("const GRAY_ROW_LOG2: u32 = {}u;", marionette_engine::pyramid::GRAY_ROW_LOG2);
+    assert!(marionette_engine::shaders::source("pyramid.wgsl").expect("registered").contains(&gray), "pyramid.wgsl declares {gray}");
 }
