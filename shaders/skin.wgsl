@@ -41,8 +41,9 @@ struct Params {
     // Y box, in plain 8-bit units: Y - y_lo <= y_span (as u32).
     y_lo: i32,
     y_span: u32,
-    // Cr and Cb boxes on the unshifted fixed-point sums t (Cr = sat(t >> 14)):
-    // t - lo <= span (as u32); lo/span fold in the saturation.
+    // Cr and Cb boxes on the differences R - Y and B - Y (Cr is
+    // sat(((R - Y) * YCRI + CRCB_BIAS) >> 14), monotonic in R - Y; skin.rs
+    // `diff_box` finds the interval): d - lo <= span (as u32).
     cr_lo: i32,
     cr_span: u32,
     cb_lo: i32,
@@ -71,10 +72,6 @@ const SHIFT: u32 = 14u;
 const R2Y: i32 = 4899;
 const G2Y: i32 = 9617;
 const B2Y: i32 = 1868;
-const YCRI: i32 = 11682;
-const YCBI: i32 = 9241;
-// (128 << 14) + (1 << 13): OpenCV's delta plus the rounding half.
-const CRCB_BIAS: i32 = 2105344;
 const HSV_SHIFT: u32 = 12u;
 
 // The frame (engine/src/frame.rs): word i of the packed RGB stream is
@@ -122,9 +119,7 @@ fn hsv_ok(r: i32, g: i32, b: i32) -> bool {
 
 fn skin_ok(r: i32, g: i32, b: i32) -> bool {
     let y = (r * R2Y + g * G2Y + b * B2Y + (1 << (SHIFT - 1u))) >> SHIFT;
-    let cr = (r - y) * YCRI + CRCB_BIAS;
-    let cb = (b - y) * YCBI + CRCB_BIAS;
-    return in_box(y, p.y_lo, p.y_span) & in_box(cr, p.cr_lo, p.cr_span) & in_box(cb, p.cb_lo, p.cb_span);
+    return in_box(y, p.y_lo, p.y_span) & in_box(r - y, p.cr_lo, p.cr_span) & in_box(b - y, p.cb_lo, p.cb_span);
 }
 
 // `hsv` is a literal at every call (one entry point each, see skin_color):

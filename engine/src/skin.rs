@@ -170,7 +170,7 @@ pub struct Uniform {
     pub pad1: u32,
 }
 
-/// Far outside any fixed-point sum the kernel forms (|t| < 2^23).
+/// Far outside any difference the kernel forms (|d| <= 255): an empty box.
 const OPEN: i32 = 1 << 30;
 
 /// A plain box `v - lo <= span` (as u32); empty when min > max.
@@ -181,15 +181,17 @@ fn plain_box(r: Range) -> (i32, u32) {
     (i32::from(r.min), u32::from(r.max - r.min))
 }
 
-/// A box on the unshifted Cr/Cb sum `t`, where the channel is
-/// `saturate(t >> 14)`: the saturation folds into open ends.
-fn fixed_box(r: Range) -> (i32, u32) {
-    if r.min > r.max {
-        return (OPEN, 0);
-    }
-    let lo = if r.min == 0 { -OPEN } else { i32::from(r.min) << SHIFT };
-    let hi = if r.max == 255 { OPEN } else { (i32::from(r.max) << SHIFT) + (1 << SHIFT) - 1 };
-    (lo, hi.wrapping_sub(lo) as u32)
+/// A box on the difference `d` (R - Y for Cr, B - Y for Cb, -255..=255)
+/// whose channel `saturate((d * coef + CRCB_BIAS) >> 14)` lies in `r`: the
+/// channel grows with `d`, so the differences that pass form an interval,
+/// found here over all 511 of them; the kernel then tests `d` alone (no
+/// multiply, no saturation). Empty: a box no difference reaches.
+fn diff_box(r: Range, coef: i32) -> (i32, u32) {
+    let channel = |d: i32| ((d * coef + CRCB_BIAS) >> SHIFT).clamp(0, 255);
+    let mut passing = (-255..=255).filter(|&d| r.contains(channel(d) as u8));
+    let Some(lo) = passing.next() else { return (OPEN, 0) };
+    let hi = passing.last().unwrap_or(lo);
+    (lo, (hi - lo) as u32)
 }
 
 /// Words per row of a bit mask `width` pixels wide.
@@ -200,8 +202,8 @@ pub fn words_per_row(width: u32) -> u32 {
 impl Uniform {
     pub fn new(width: u32, height: u32, params: &SkinParams) -> Self {
         let (y_lo, y_span) = plain_box(params.y);
-        let (cr_lo, cr_span) = fixed_box(params.cr);
-        let (cb_lo, cb_span) = fixed_box(params.cb);
+        let (cr_lo, cr_span) = diff_box(params.cr, YCRI);
+        let (cb_lo, cb_span) = diff_box(params.cb, YCBI);
         let hsv = params.hsv.unwrap_or_default();
         let (h_lo, h_span) = plain_box(hsv.h);
         let (s_lo, s_span) = plain_box(hsv.s);
@@ -599,7 +601,7 @@ impl Skin {
 /// plus plain references (OpenCV's formulas, naive morphology) for tests.
 pub mod cpu {
     use super::{
-        B2Y, CRCB_BIAS, G2Y, HSV_SHIFT, R2Y, SHIFT, STRIP_ROWS, SkinParams, Uniform, YCBI, YCRI, words_per_row,
+        B2Y, G2Y, HSV_SHIFT, R2Y, SHIFT, STRIP_ROWS, SkinParams, Uniform, YCBI, YCRI, words_per_row,
     };
 
     /// OpenCV's 8-bit RGB -> YCrCb: `[Y, Cr, Cb]`.
@@ -677,9 +679,7 @@ pub mod cpu {
     pub fn is_skin(r: u8, g: u8, b: u8, p: &Uniform) -> bool {
         let (r, g, b) = (i32::from(r), i32::from(g), i32::from(b));
         let y = (r * R2Y + g * G2Y + b * B2Y + (1 << (SHIFT - 1))) >> SHIFT;
-        let cr = (r - y) * YCRI + CRCB_BIAS;
-        let cb = (b - y) * YCBI + CRCB_BIAS;
-        let ok = in_box(y, p.y_lo, p.y_span) && in_box(cr, p.cr_lo, p.cr_span) && in_box(cb, p.cb_lo, p.cb_span);
+        let ok = in_box(y, p.y_lo, p.y_span) && in_box(r - y, p.cr_lo, p.cr_span) && in_box(b - y, p.cb_lo, p.cb_span);
         ok && (p.use_hsv == 0 || hsv_ok(r, g, b, p))
     }
 

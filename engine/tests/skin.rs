@@ -62,9 +62,6 @@ fn wgsl_constants_match_rust() {
     assert_eq!(value("R2Y"), i64::from(skin::R2Y));
     assert_eq!(value("G2Y"), i64::from(skin::G2Y));
     assert_eq!(value("B2Y"), i64::from(skin::B2Y));
-    assert_eq!(value("YCRI"), i64::from(skin::YCRI));
-    assert_eq!(value("YCBI"), i64::from(skin::YCBI));
-    assert_eq!(value("CRCB_BIAS"), i64::from(skin::CRCB_BIAS));
     assert_eq!(value("HSV_SHIFT"), i64::from(skin::HSV_SHIFT));
     // The uniform is the WGSL struct, word for word.
     let fields = src.split("struct Params {").nth(1).expect("struct Params").split("};").next().expect("end");
