@@ -382,6 +382,14 @@ fn dispatch_2d(invocations: u32) -> (u32, u32) {
     (x, groups.div_ceil(x))
 }
 
+/// The occupancy grid [`BackProjector::encode_bits_grid`] counts: into
+/// `cells` (cells of 4 pixels), the pixels of `excluded` not counted.
+#[derive(Debug, Clone, Copy)]
+pub struct GridCount<'a> {
+    pub cells: &'a Cells,
+    pub excluded: Option<Window>,
+}
+
 /// The histogram and back-projection kernels, with the current model.
 #[derive(Debug)]
 pub struct BackProjector {
@@ -683,10 +691,11 @@ impl BackProjector {
     }
 
     /// [`BackProjector::encode_bits`], and in the same pass the occupancy
-    /// grid of `out` into `grid` (cells of 4 pixels; read it back with
-    /// [`Cells::read`]) with the pixels of `excluded` not counted: the grid
-    /// that [`Cells::encode`] gives of a copy of `out` with `excluded`
-    /// cleared, without the copy and without reading the frame again.
+    /// grid of `out` into `grid.cells` (cells of 4 pixels; read it back with
+    /// [`Cells::read`]) with the pixels of `grid.excluded` not counted: the
+    /// grid that [`Cells::encode`] gives of a copy of `out` with that
+    /// rectangle cleared, without the copy and without reading the frame
+    /// again.
     pub fn encode_bits_grid(
         &self,
         gpu: &Gpu,
@@ -694,10 +703,9 @@ impl BackProjector {
         frame: &GpuFrame,
         bits: &wgpu::Buffer,
         out: &BackProjection,
-        grid: &Cells,
-        excluded: Option<Window>,
+        grid: GridCount<'_>,
     ) -> Result<(), GpuError> {
-        let s = grid.shape();
+        let s = grid.cells.shape();
         if (s.width, s.height, s.cell) != (frame.width(), frame.height(), 4) {
             return Err(GpuError::Input {
                 kernel: "backproject",
@@ -711,8 +719,8 @@ impl BackProjector {
                 ),
             });
         }
-        self.record_bits(gpu, encoder, frame, bits, out, Some((grid, excluded)))?;
-        grid.encode_readback(encoder);
+        self.record_bits(gpu, encoder, frame, bits, out, Some(grid))?;
+        grid.cells.encode_readback(encoder);
         Ok(())
     }
 
@@ -723,7 +731,7 @@ impl BackProjector {
         frame: &GpuFrame,
         bits: &wgpu::Buffer,
         out: &BackProjection,
-        grid: Option<(&Cells, Option<Window>)>,
+        grid: Option<GridCount<'_>>,
     ) -> Result<(), GpuError> {
         let (w, h) = (frame.width(), frame.height());
         let fail = |reason: String| Err(GpuError::Input { kernel: "backproject", reason });
@@ -746,7 +754,7 @@ impl BackProjector {
             groups_x: gx,
             ..Params::default()
         };
-        if let Some((cells, excluded)) = grid {
+        if let Some(GridCount { cells, excluded }) = grid {
             p.threshold = u32::from(cells.threshold());
             p.cols = cells.shape().cols;
             let e = excluded.map_or(Window::default(), |e| e.clip(w, h));
@@ -761,7 +769,7 @@ impl BackProjector {
             entry(4, out.buffer()),
             entry(6, bits),
         ];
-        if let Some((cells, _)) = grid {
+        if let Some(GridCount { cells, .. }) = grid {
             entries.push(entry(7, cells.buffer()));
             encoder.clear_buffer(cells.buffer(), 0, None);
         }

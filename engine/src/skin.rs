@@ -190,7 +190,7 @@ fn diff_box(r: Range, coef: i32) -> (i32, u32) {
     let channel = |d: i32| ((d * coef + CRCB_BIAS) >> SHIFT).clamp(0, 255);
     let mut passing = (-255..=255).filter(|&d| r.contains(channel(d) as u8));
     let Some(lo) = passing.next() else { return (OPEN, 0) };
-    let hi = passing.last().unwrap_or(lo);
+    let hi = passing.next_back().unwrap_or(lo);
     (lo, (hi - lo) as u32)
 }
 

@@ -3,7 +3,7 @@
 //! drawn blob against the blob's true centre, size and angle.
 #![expect(clippy::unwrap_used, reason = "test helpers: a failing step fails the test")]
 
-use marionette_engine::backproject::{cpu as bp, BackProjection, BackProjector, HistParams, HsModel, TableSpace};
+use marionette_engine::backproject::{cpu as bp, BackProjection, BackProjector, GridCount, HistParams, HsModel, TableSpace};
 use marionette_engine::camshift::{cpu as cs, CamShift, Criteria, Job, Window};
 use marionette_engine::cells::{cpu as cells_cpu, Cells, GridShape};
 use marionette_engine::testing::{shared_dir, test_gpu};
@@ -399,7 +399,7 @@ fn the_bit_mask_path_is_the_byte_mask_path() {
         for excluded in [None, Some(inside), Some(Window::new(-3, h as i32 - 2, 9, 7))] {
             proj.run(gpu, &frame, None, &out).unwrap();
             let mut enc = gpu.device().create_command_encoder(&Default::default());
-            proj.encode_bits_grid(gpu, &mut enc, &frame, &bits_buf, &out, &grid, excluded).unwrap();
+            proj.encode_bits_grid(gpu, &mut enc, &frame, &bits_buf, &out, GridCount { cells: &grid, excluded }).unwrap();
             gpu.queue().submit(Some(enc.finish()));
             let counts = grid.read(gpu).unwrap();
             assert_eq!(out.read(gpu).unwrap(), want, "{w}x{h} with the grid");
@@ -413,7 +413,7 @@ fn the_bit_mask_path_is_the_byte_mask_path() {
         }
         let coarse = Cells::new(gpu, GridShape::new(w, h, 8).unwrap(), 32).unwrap();
         let mut enc = gpu.device().create_command_encoder(&Default::default());
-        assert!(proj.encode_bits_grid(gpu, &mut enc, &frame, &bits_buf, &out, &coarse, None).is_err(), "cells of 4 only");
+        assert!(proj.encode_bits_grid(gpu, &mut enc, &frame, &bits_buf, &out, GridCount { cells: &coarse, excluded: None }).is_err(), "cells of 4 only");
     }
     // Widths that are not a multiple of 4 are refused with a reason.
     let frame = GpuFrame::new(gpu, 6, 2).unwrap();

@@ -1,9 +1,10 @@
-//! The engine side of the tracker, twice: on the GPU (one submission per
-//! frame for upload, skin, back-projection, the face-masked copy, the grid
-//! and CAMshift for all three parts; a few hundred bytes read back) and on
-//! the CPU twins (the same kernels' CPU mirrors: identical numbers).
+//! The engine side of the tracker, twice: on the GPU (per frame, upload and
+//! skin mask, then one submission for the back-projection with its grid and
+//! CAMshift for all three parts, the hands reading the face as zero; the
+//! grid and a few hundred bytes read back) and on the CPU twins (the same
+//! kernels' CPU mirrors on a face-cleared copy: identical numbers).
 
-use marionette_engine::backproject::{self, BackProjection, BackProjector, HistParams, HsModel};
+use marionette_engine::backproject::{self, BackProjection, BackProjector, GridCount, HistParams, HsModel};
 use marionette_engine::camshift::{self, CamShift, Criteria, Job, JobOutput};
 use marionette_engine::cells::{self, Cells, GridShape, RectMask};
 use marionette_engine::skin::{self, Skin, SkinMask, SkinParams};
@@ -168,6 +169,8 @@ pub struct GpuPerception {
     ahead: Option<Frame>,
     projector: BackProjector,
     prob: BackProjection,
+    /// The face-cleared copy and its kernel, for widths that are not a
+    /// multiple of 4 (where the grid is counted from bytes by `Cells`).
     masked: BackProjection,
     rect_mask: RectMask,
     cells: Cells,
@@ -289,7 +292,8 @@ impl Perception for GpuPerception {
             // copy with the face cleared.
             let bits = slot.skin_mask.mask_bits();
             if self.width.is_multiple_of(4) {
-                self.projector.encode_bits_grid(gpu, &mut enc, &slot.frame_gpu, bits, &self.prob, &self.cells, request.face_mask)?;
+                let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
+                self.projector.encode_bits_grid(gpu, &mut enc, &slot.frame_gpu, bits, &self.prob, grid)?;
             } else {
                 self.projector.encode(gpu, &mut enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
                 self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
