@@ -218,6 +218,9 @@ fn segment(id: u32) -> vec4<u32> {
     }
     let y = id / wpr;
     let x0 = 32u * (id - y * wpr);
+    // Only the 4-pixel groups inside the row (padding bits should be 0 anyway).
+    let n = min(params.width - min(x0, params.width), 32u) / 4u;
+    m &= select((1u << (4u * n)) - 1u, 0xffffffffu, n >= 8u);
     return vec4<u32>(m, y, x0, (y * params.width + x0) / 4u);
 }
 

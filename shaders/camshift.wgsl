@@ -129,7 +129,7 @@ fn accumulate(win: vec4<i32>, lid: u32) {
         var ex_keep = 0xffu;
         for (var u = 0; u < 8; u++) {
             let x = gx + u;
-            if x >= excluded.x && x < excluded.z {
+            if (x >= excluded.x) & (x < excluded.z) {
                 ex_keep &= ~(1u << u32(u));
             }
         }

@@ -354,14 +354,16 @@ fn the_bit_mask_path_is_the_byte_mask_path() {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
     for &(w, h) in &[(68u32, 45u32), (64, 48), (100, 7), (4, 3)] {
         let rgb = random_rgb(&mut rng, (w * h) as usize);
-        // Bits in the skin kernel's layout (rows of ceil(w / 32) words,
-        // padding bits 0), mostly empty words as in a real frame.
+        // Bits in the skin kernel's layout (rows of ceil(w / 32) words),
+        // mostly empty words as in a real frame; the padding bits past a
+        // row's end are set now and then too, and must change nothing.
         let wpr = w.div_ceil(32);
         let mut bits = vec![0u32; (wpr * h) as usize];
         for (i, b) in bits.iter_mut().enumerate() {
             if rng.random_bool(if w * h < 256 { 1.0 } else { 0.3 }) {
                 let valid = (w - 32 * (i as u32 % wpr)).min(32);
-                *b = rng.random::<u32>() & if valid == 32 { u32::MAX } else { (1 << valid) - 1 };
+                let padding = rng.random_bool(0.5);
+                *b = rng.random::<u32>() & if valid == 32 || padding { u32::MAX } else { (1 << valid) - 1 };
             }
         }
         let mask: Vec<u8> =

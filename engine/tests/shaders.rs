@@ -39,10 +39,19 @@ fn registered_sources_are_the_files() {
 #[test]
 fn frame_readers_share_the_frame_layout() {
     let want = format!("const FRAME_ROW_LOG2: u32 = {}u;", marionette_engine::frame::TEXELS_PER_ROW_LOG2);
+    // WGSL has no includes: each reader declares the accessors, word for word the same.
+    let accessors = |src: &str| -> String {
+        let start = src.find("fn frame_quad(").expect("frame_quad");
+        let end = start + src[start..].find("fn frame_word(").expect("frame_word");
+        let close = end + src[end..].find("\n}\n").expect("end of frame_word");
+        src[start..close].to_owned()
+    };
+    let skin = accessors(marionette_engine::shaders::source("skin.wgsl").expect("registered"));
     for name in ["skin.wgsl", "backproject.wgsl", "pyramid.wgsl"] {
         let src = marionette_engine::shaders::source(name).expect("registered");
         assert!(src.contains("var frame: texture_2d<u32>;"), "{name} reads the frame texture");
         assert!(src.contains(&want), "{name} declares {want}");
+        assert_eq!(accessors(src), skin, "{name}: frame_quad and frame_word as skin.wgsl has them");
     }
     let readers = marionette_engine::shaders::ALL.iter().filter(|(_, s)| s.contains("var frame: texture_2d<u32>;")).count();
     assert_eq!(readers, 3, "no other shader reads the frame");
