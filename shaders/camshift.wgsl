@@ -8,12 +8,15 @@
 // 64-bit integers. Each invocation sums 8x8-pixel tiles in tile-local
 // coordinates (all fits u32: t00 < 2^14, t20 < 2^19), shifts each tile to
 // window coordinates with the tile offset (X0, Y0 < 4096) in 64-bit lo/hi
-// arithmetic, and the workgroup adds the 64 partial sums with carries.
+// arithmetic, and the workgroup adds the WG partial sums with carries.
 // Bound: frames up to 4096 x 4096 (so m00 < 2^32 and every moment < 2^64).
 // meanShift's step cvRound(m10 / m00 - w / 2) is done exactly too (64-by-32
 // bit long division, round half to even), so GPU and CPU twin
 // (`marionette_engine::camshift::cpu`) give identical windows.
 
+// Invocations a job (16, 32 or 64; engine/src/camshift.rs `lanes_for`
+// replaces this line: 16 on CPU adapters, where a job's workgroup runs on
+// one core and fewer batches of lanes mean fewer barrier switches).
 const WG: u32 = 64u;
 const TILE: i32 = 8;
 // Words per job in `jobs` and in `results`.
@@ -43,7 +46,7 @@ struct Params {
 // as (lo, hi) u32 pairs.
 @group(0) @binding(3) var<storage, read_write> results: array<u32>;
 
-var<workgroup> red: array<u32, 768>; // WG * ACC
+var<workgroup> red: array<u32, WG * ACC>;
 var<workgroup> wg_win: vec4<i32>;
 var<workgroup> wg_done: u32;
 // The job's excluded rectangle (x0, y0, x1, y1), the same for the whole workgroup.
@@ -205,12 +208,12 @@ fn sum_rows(first: u32, n: u32, stride: u32) {
 fn moments(lid: u32) {
     accumulate(wg_win, lid);
     workgroupBarrier();
-    if lid < 8u {
+    if lid < WG / 8u {
         sum_rows(lid * 8u, 8u, 1u);
     }
     workgroupBarrier();
     if lid == 0u {
-        sum_rows(0u, 8u, 8u);
+        sum_rows(0u, WG / 8u, 8u);
     }
     workgroupBarrier();
 }
@@ -243,7 +246,7 @@ fn round_div2(n: vec2<u32>, d: u32) -> i32 {
     return select(m, -m, neg);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn camshift(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
     let job = wid.x + wid.y * 65535u;
     if job >= params.jobs {

@@ -423,6 +423,27 @@ struct Params {
     _pad: u32,
 }
 
+/// Invocations a job runs on for `gpu`: 16 on CPU adapters (a job's
+/// workgroup runs on one core, and fewer batches of 8 lanes mean fewer
+/// switches at each barrier: the tracker's three parts 2.55 -> 2.35 ms a
+/// frame on lavapipe against 64), 64 on GPUs (a large window's tiles spread
+/// over more lanes).
+pub fn lanes_for(gpu: &Gpu) -> u32 {
+    if gpu.report().is_software() { 16 } else { 64 }
+}
+
+/// `shaders/camshift.wgsl` with `lanes` invocations a job (16, 32 or 64).
+pub fn shader_source(lanes: u32) -> Result<String, GpuError> {
+    const LINE: &str = "const WG: u32 = 64u;";
+    if ![16, 32, 64].contains(&lanes) {
+        return Err(GpuError::Input { kernel: "camshift", reason: format!("{lanes} lanes a job (want 16, 32 or 64)") });
+    }
+    if !SHADER.contains(LINE) {
+        return Err(GpuError::Shader { label: "camshift.wgsl".into(), message: format!("no `{LINE}` line to set the lanes") });
+    }
+    Ok(SHADER.replacen(LINE, &format!("const WG: u32 = {lanes}u;"), 1))
+}
+
 /// The moments / meanShift / CamShift kernel with room for `capacity` jobs.
 #[derive(Debug)]
 pub struct CamShift {
@@ -436,9 +457,16 @@ pub struct CamShift {
 
 impl CamShift {
     /// Compiles the kernel; `capacity` is the most jobs one dispatch takes.
+    /// A job runs on [`lanes_for`] invocations.
     pub fn new(gpu: &Gpu, capacity: usize) -> Result<Self, GpuError> {
+        Self::with_lanes(gpu, capacity, lanes_for(gpu))
+    }
+
+    /// [`CamShift::new`] with `lanes` invocations a job (16, 32 or 64): the
+    /// same outputs with any of them.
+    pub fn with_lanes(gpu: &Gpu, capacity: usize, lanes: u32) -> Result<Self, GpuError> {
         let capacity = capacity.max(1);
-        let module = gpu.shader("camshift.wgsl", SHADER)?;
+        let module = gpu.shader("camshift.wgsl", &shader_source(lanes)?)?;
         let pipeline = gpu.compute_pipeline("camshift", &module, "camshift")?;
         let dev = gpu.device();
         let buffer = |label, size: usize, usage| {

@@ -190,8 +190,14 @@ fn shared_photo_back_projection_and_camshift_match_the_twin() {
 #[test]
 fn gpu_moments_and_camshift_are_the_cpu_twin_on_random_images() {
     let Some(gpu) = test_gpu() else { return };
+    for lanes in [16, 32, 64] {
+        moments_and_camshift_on_random_images(gpu, &CamShift::with_lanes(gpu, 16, lanes).unwrap());
+    }
+    assert!(CamShift::with_lanes(gpu, 1, 24).is_err(), "16, 32 or 64 lanes a job");
+}
+
+fn moments_and_camshift_on_random_images(gpu: &Gpu, kernel: &CamShift) {
     let mut rng = ChaCha8Rng::seed_from_u64(11);
-    let kernel = CamShift::new(gpu, 16).unwrap();
     for &(w, h) in &[(97u32, 61u32), (640, 480)] {
         // Blobs on noise, so mean-shift has somewhere to go.
         let mut prob: Vec<u8> = (0..w * h).map(|_| rng.random_range(0..40)).collect();
@@ -228,7 +234,7 @@ fn gpu_moments_and_camshift_are_the_cpu_twin_on_random_images() {
                 _ => Job::CamShift(win, c),
             });
         }
-        check_jobs(gpu, &kernel, &out, &prob, &jobs);
+        check_jobs(gpu, kernel, &out, &prob, &jobs);
         let whole = cs::moments(&prob, w, h, Window::new(0, 0, w as i32, h as i32)).unwrap();
         if w >= 640 {
             assert!(whole.m20 > u64::from(u32::MAX), "the carry path is exercised");

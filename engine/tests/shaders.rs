@@ -58,3 +58,17 @@ fn frame_readers_share_the_frame_layout() {
     let gray = format!("const GRAY_ROW_LOG2: u32 = {}u;", marionette_engine::pyramid::GRAY_ROW_LOG2);
     assert!(marionette_engine::shaders::source("pyramid.wgsl").expect("registered").contains(&gray), "pyramid.wgsl declares {gray}");
 }
+
+/// Every lane count CamShift may be built with validates.
+#[test]
+fn camshift_validates_for_every_lane_count() {
+    for lanes in [16, 32, 64] {
+        let src = marionette_engine::camshift::shader_source(lanes).expect("source");
+        assert!(src.contains(&format!("const WG: u32 = {lanes}u;")));
+        let module = naga::front::wgsl::parse_str(&src).unwrap_or_else(|e| panic!("{lanes}: {}", e.emit_to_string(&src)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{lanes}: {}", e.emit_to_string(&src)));
+    }
+    assert!(marionette_engine::camshift::shader_source(8).is_err());
+}
