@@ -21,4 +21,9 @@ fn tracking_bench_reports_both_paths() {
         // The loop really tracks: head and both hands on most timed frames.
         assert!(p["all_parts"].as_u64().unwrap() >= 10, "{p}");
     }
+    // The GPU path's parts, each timed alone on the last frame.
+    let parts = v["results"][0]["gpu_parts"].as_array().unwrap();
+    let names: Vec<&str> = parts.iter().map(|p| p[0].as_str().unwrap()).collect();
+    assert_eq!(names, ["upload", "skin mask", "back-projection + grid", "CAMshift, all parts"]);
+    assert!(parts.iter().all(|p| p[1].as_f64().unwrap() > 0.0), "{parts:?}");
 }

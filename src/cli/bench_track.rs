@@ -9,7 +9,9 @@
 //! frames are in flight: the next frame is uploaded and its skin mask runs
 //! while the host tracks this one (`Tracker::step_ahead`); the rest waits,
 //! since each frame's CAMshift windows come from the Kalman update of the
-//! frame before.
+//! frame before. Then each part of the GPU path (upload, skin mask,
+//! back-projection with the grid, CAMshift) runs alone on the last frame
+//! (`GpuPerception::profile`), to say where the time goes.
 
 use std::time::Instant;
 
@@ -23,6 +25,8 @@ use marionette_host::track::tracker::{Perception, Tracker, TrackerConfig};
 
 /// Distinct frames rendered per size (the loop plays them back and forth).
 const RENDERED: u64 = 90;
+/// Submissions per part when profiling the GPU path's parts.
+const PROFILE_REPEATS: usize = 20;
 
 #[derive(Debug, serde::Serialize)]
 struct PathResult {
@@ -45,6 +49,9 @@ struct SizeResult {
     width: u32,
     height: u32,
     paths: Vec<PathResult>,
+    /// The GPU path's parts on the last frame, each in a submission of its
+    /// own: (part, median wall-clock ms).
+    gpu_parts: Vec<(&'static str, f64)>,
 }
 
 #[derive(Debug, serde::Serialize)]
@@ -127,9 +134,10 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
         finder_name = faces.name();
         let mut gp = GpuPerception::new(gpu, w, h, faces)?;
         paths.push(time_path("gpu", &mut gp, &clip, warmup, frames).with_context(|| format!("GPU tracking at {w}x{h}"))?);
+        let gpu_parts = gp.profile(PROFILE_REPEATS).with_context(|| format!("profiling the GPU parts at {w}x{h}"))?;
         let mut cp = CpuPerception::new(face_finder(None)?);
         paths.push(time_path("cpu-twins", &mut cp, &clip, warmup, frames).with_context(|| format!("CPU tracking at {w}x{h}"))?);
-        results.push(SizeResult { width: w, height: h, paths });
+        results.push(SizeResult { width: w, height: h, paths, gpu_parts });
     }
     let r = gpu.report();
     if json {
@@ -156,6 +164,11 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
                 format!("{}/{frames}", p.all_parts)
             );
         }
+    }
+    println!("GPU path, each part of the last frame alone (median of {PROFILE_REPEATS} submissions, wall clock, ms):");
+    for res in &results {
+        let parts: Vec<String> = res.gpu_parts.iter().map(|(name, ms)| format!("{name} {ms:.3}")).collect();
+        println!("  {}x{}: {}", res.width, res.height, parts.join(", "));
     }
     Ok(())
 }

@@ -179,6 +179,8 @@ pub struct GpuPerception {
     faces: Box<dyn FaceFinder>,
     /// The skin mask read back for the face finder (only when it runs).
     skin_cpu: Option<Vec<u8>>,
+    /// The last measurement's request, for [`GpuPerception::profile`].
+    last: Option<(Request, Criteria)>,
 }
 
 impl GpuPerception {
@@ -207,6 +209,7 @@ impl GpuPerception {
             shift: CamShift::new(gpu, 3)?,
             faces,
             skin_cpu: None,
+            last: None,
         })
     }
 
@@ -239,6 +242,79 @@ impl GpuPerception {
 
     pub fn gpu(&self) -> &Gpu {
         &self.gpu
+    }
+
+    /// Runs each part of the last measured frame's GPU work in a submission
+    /// of its own, `repeats` times, and waits for each: `(part, median
+    /// milliseconds of wall time)`, for profiling (on a software adapter the
+    /// wall time is the kernels' time plus a submission). Empty before the
+    /// first measurement.
+    pub fn profile(&mut self, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
+        let Some((request, criteria)) = self.last else { return Ok(Vec::new()) };
+        let (head_jobs, hand_jobs) = face_jobs(&request, &criteria);
+        let jobs: Vec<Job> = head_jobs.iter().chain(&hand_jobs).copied().collect();
+        let excluded: Vec<Option<Rect>> =
+            head_jobs.iter().map(|_| None).chain(hand_jobs.iter().map(|_| request.face_mask)).collect();
+        let gpu = &self.gpu;
+        let slot = &self.slots[self.current];
+        let Some(frame) = slot.frame.as_ref() else { return Ok(Vec::new()) };
+        let bits = slot.skin_mask.mask_bits();
+        let bits_path = self.width.is_multiple_of(4);
+        type Part<'a> = (&'static str, Box<dyn Fn(&mut marionette_engine::wgpu::CommandEncoder) -> Result<(), HostError> + 'a>);
+        let parts: Vec<Part<'_>> = vec![
+            ("upload", Box::new(|_| Ok(slot.frame_gpu.upload(gpu, &frame.rgb)?))),
+            (
+                "skin mask",
+                Box::new(|enc| {
+                    let mut pass = enc.begin_compute_pass(&marionette_engine::wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
+                    self.skin.record(&mut pass, &slot.skin_binding);
+                    Ok(())
+                }),
+            ),
+            (
+                "back-projection + grid",
+                Box::new(|enc| {
+                    if bits_path {
+                        let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
+                        self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, bits, &self.prob, grid)?;
+                    } else {
+                        let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
+                        self.projector.encode(gpu, enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
+                        self.rect_mask.encode(gpu, enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
+                        self.cells.encode(gpu, enc, self.masked.buffer())?;
+                    }
+                    Ok(())
+                }),
+            ),
+            (
+                "CAMshift, all parts",
+                Box::new(|enc| {
+                    if !jobs.is_empty() {
+                        self.shift.encode_excluding(gpu, enc, &self.prob, &jobs, &excluded)?;
+                    }
+                    Ok(())
+                }),
+            ),
+        ];
+        let mut out = Vec::new();
+        for (name, record) in &parts {
+            let mut ms = Vec::with_capacity(repeats);
+            for _ in 0..repeats.max(1) {
+                gpu.wait()?;
+                let t = std::time::Instant::now();
+                gpu.scoped(|| -> Result<(), HostError> {
+                    let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some(name) });
+                    record(&mut enc)?;
+                    gpu.queue().submit(Some(enc.finish()));
+                    Ok(())
+                })??;
+                gpu.wait()?;
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+            ms.sort_by(f64::total_cmp);
+            out.push((*name, ms[ms.len() / 2]));
+        }
+        Ok(out)
     }
 }
 
@@ -277,6 +353,7 @@ impl Perception for GpuPerception {
     }
 
     fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError> {
+        self.last = Some((*request, *criteria));
         let gpu = &self.gpu;
         let (head_jobs, hand_jobs) = face_jobs(request, criteria);
         let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
