@@ -66,6 +66,21 @@ fn face_jobs(request: &Request, criteria: &Criteria) -> (Vec<Job>, Vec<Job>) {
     (head, hands)
 }
 
+/// The CAMshift jobs of a request, head first, and the rectangle each reads
+/// as zero (the face, for the hands).
+struct GpuJobs {
+    jobs: Vec<Job>,
+    excluded: Vec<Option<Rect>>,
+}
+
+impl GpuJobs {
+    fn new(request: &Request, criteria: &Criteria) -> Self {
+        let (head, hands) = face_jobs(request, criteria);
+        let excluded = head.iter().map(|_| None).chain(hands.iter().map(|_| request.face_mask)).collect();
+        Self { jobs: head.into_iter().chain(hands).collect(), excluded }
+    }
+}
+
 fn spread(request: &Request, head: Vec<JobOutput>, hands: Vec<JobOutput>, grid: Grid) -> Measurement {
     let mut it = hands.into_iter();
     let hands = request.hands.map(|w| w.and_then(|_| it.next()));
@@ -244,6 +259,35 @@ impl GpuPerception {
         &self.gpu
     }
 
+    /// Records the back-projection of the loaded frame and the grid: under
+    /// the skin bits where the width allows (most of a frame has no skin
+    /// and costs one read a 32-pixel segment), with the grid counted in the
+    /// same pass; else under the byte mask, and the grid of a copy with the
+    /// face cleared.
+    fn record_projection(&self, enc: &mut marionette_engine::wgpu::CommandEncoder, request: &Request) -> Result<(), HostError> {
+        let (gpu, slot) = (&self.gpu, &self.slots[self.current]);
+        if self.width.is_multiple_of(4) {
+            let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
+            self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, slot.skin_mask.mask_bits(), &self.prob, grid)?;
+        } else {
+            let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
+            self.projector.encode(gpu, enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
+            self.rect_mask.encode(gpu, enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
+            self.cells.encode(gpu, enc, self.masked.buffer())?;
+        }
+        Ok(())
+    }
+
+    /// Records CAMshift of every part in one dispatch (a workgroup each) on
+    /// the back-projection; the hands read the face as cleared, as the grid
+    /// counts it.
+    fn record_shift(&self, enc: &mut marionette_engine::wgpu::CommandEncoder, parts: &GpuJobs) -> Result<(), HostError> {
+        if !parts.jobs.is_empty() {
+            self.shift.encode_excluding(&self.gpu, enc, &self.prob, &parts.jobs, &parts.excluded)?;
+        }
+        Ok(())
+    }
+
     /// Runs each part of the last measured frame's GPU work in a submission
     /// of its own, `repeats` times, and waits for each: `(part, median
     /// milliseconds of wall time)`, for profiling (on a software adapter the
@@ -251,15 +295,10 @@ impl GpuPerception {
     /// first measurement.
     pub fn profile(&mut self, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
         let Some((request, criteria)) = self.last else { return Ok(Vec::new()) };
-        let (head_jobs, hand_jobs) = face_jobs(&request, &criteria);
-        let jobs: Vec<Job> = head_jobs.iter().chain(&hand_jobs).copied().collect();
-        let excluded: Vec<Option<Rect>> =
-            head_jobs.iter().map(|_| None).chain(hand_jobs.iter().map(|_| request.face_mask)).collect();
+        let jobs = GpuJobs::new(&request, &criteria);
         let gpu = &self.gpu;
         let slot = &self.slots[self.current];
         let Some(frame) = slot.frame.as_ref() else { return Ok(Vec::new()) };
-        let bits = slot.skin_mask.mask_bits();
-        let bits_path = self.width.is_multiple_of(4);
         type Part<'a> = (&'static str, Box<dyn Fn(&mut marionette_engine::wgpu::CommandEncoder) -> Result<(), HostError> + 'a>);
         let parts: Vec<Part<'_>> = vec![
             ("upload", Box::new(|_| Ok(slot.frame_gpu.upload(gpu, &frame.rgb)?))),
@@ -271,30 +310,8 @@ impl GpuPerception {
                     Ok(())
                 }),
             ),
-            (
-                "back-projection + grid",
-                Box::new(|enc| {
-                    if bits_path {
-                        let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
-                        self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, bits, &self.prob, grid)?;
-                    } else {
-                        let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
-                        self.projector.encode(gpu, enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
-                        self.rect_mask.encode(gpu, enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
-                        self.cells.encode(gpu, enc, self.masked.buffer())?;
-                    }
-                    Ok(())
-                }),
-            ),
-            (
-                "CAMshift, all parts",
-                Box::new(|enc| {
-                    if !jobs.is_empty() {
-                        self.shift.encode_excluding(gpu, enc, &self.prob, &jobs, &excluded)?;
-                    }
-                    Ok(())
-                }),
-            ),
+            ("back-projection + grid", Box::new(|enc| self.record_projection(enc, &request))),
+            ("CAMshift, all parts", Box::new(|enc| self.record_shift(enc, &jobs))),
         ];
         let mut out = Vec::new();
         for (name, record) in &parts {
@@ -355,39 +372,17 @@ impl Perception for GpuPerception {
     fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError> {
         self.last = Some((*request, *criteria));
         let gpu = &self.gpu;
-        let (head_jobs, hand_jobs) = face_jobs(request, criteria);
-        let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
-        let jobs: Vec<Job> = head_jobs.iter().chain(&hand_jobs).copied().collect();
-        let excluded: Vec<Option<Rect>> =
-            head_jobs.iter().map(|_| None).chain(hand_jobs.iter().map(|_| request.face_mask)).collect();
+        let jobs = GpuJobs::new(request, criteria);
         gpu.scoped(|| -> Result<(), HostError> {
             let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some("track measure") });
-            let slot = &self.slots[self.current];
-            // Under the skin bits where the width allows (most of a frame has
-            // no skin and costs one read a 32-pixel segment), with the grid
-            // counted in the same pass; else the bytes, and the grid of a
-            // copy with the face cleared.
-            let bits = slot.skin_mask.mask_bits();
-            if self.width.is_multiple_of(4) {
-                let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
-                self.projector.encode_bits_grid(gpu, &mut enc, &slot.frame_gpu, bits, &self.prob, grid)?;
-            } else {
-                self.projector.encode(gpu, &mut enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
-                self.rect_mask.encode(gpu, &mut enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
-                self.cells.encode(gpu, &mut enc, self.masked.buffer())?;
-            }
-            // All parts in one dispatch (a workgroup each), on the
-            // back-projection; the hands read the face as cleared, as the
-            // grid counts it.
-            if !jobs.is_empty() {
-                self.shift.encode_excluding(gpu, &mut enc, &self.prob, &jobs, &excluded)?;
-            }
+            self.record_projection(&mut enc, request)?;
+            self.record_shift(&mut enc, &jobs)?;
             gpu.queue().submit(Some(enc.finish()));
             Ok(())
         })??;
         let counts = self.cells.read(gpu)?;
-        let mut parts = if jobs.is_empty() { Vec::new() } else { self.shift.read(gpu, &self.prob, &jobs)? };
-        let hands = parts.split_off(head_jobs.len());
+        let mut parts = if jobs.jobs.is_empty() { Vec::new() } else { self.shift.read(gpu, &self.prob, &jobs.jobs)? };
+        let hands = parts.split_off(request.head.map_or(0, |_| 1));
         let head = parts;
         let shape = self.cells.shape();
         let grid = Grid { cell: CELL, cols: shape.cols, rows: shape.rows, counts };
