@@ -293,7 +293,7 @@ impl GpuPerception {
     /// milliseconds of wall time)`, for profiling (on a software adapter the
     /// wall time is the kernels' time plus a submission). Empty before the
     /// first measurement.
-    pub fn profile(&mut self, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
+    pub fn profile(&self, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
         let Some((request, criteria)) = self.last else { return Ok(Vec::new()) };
         let jobs = GpuJobs::new(&request, &criteria);
         let gpu = &self.gpu;
