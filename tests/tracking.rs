@@ -83,14 +83,18 @@ fn hand_to_ear_keeps_both_hands() {
 #[test]
 fn gpu_and_cpu_twins_track_identically() {
     let Some(gpu) = marionette_engine::testing::test_gpu() else { return };
-    let cfg = scene("ear", Background::Plain, 2);
-    let mut cpu = CpuPerception::new(Box::new(SkinBlobFaces));
-    let mut gpu_p = GpuPerception::new(gpu, cfg.width, cfg.height, Box::new(SkinBlobFaces)).expect("gpu perception");
-    let (_, a) = run(&cfg, &mut cpu, Some(40));
-    let (_, b) = run(&cfg, &mut gpu_p, Some(40));
-    assert_eq!(a.len(), 40);
-    assert!(a.iter().any(|l| l.right_hand.is_some() && l.left_hand.is_some()), "hands were acquired");
-    assert_eq!(a, b);
+    // 640 wide: the bit-mask path (grid counted in the back-projection);
+    // 638 wide: the byte-mask path (a face-cleared copy, then the grid).
+    for width in [640, 638] {
+        let cfg = SynthConfig { width, ..scene("ear", Background::Plain, 2) };
+        let mut cpu = CpuPerception::new(Box::new(SkinBlobFaces));
+        let mut gpu_p = GpuPerception::new(gpu, cfg.width, cfg.height, Box::new(SkinBlobFaces)).expect("gpu perception");
+        let (_, a) = run(&cfg, &mut cpu, Some(40));
+        let (_, b) = run(&cfg, &mut gpu_p, Some(40));
+        assert_eq!(a.len(), 40);
+        assert!(a.iter().any(|l| l.right_hand.is_some() && l.left_hand.is_some()), "{width}: hands were acquired");
+        assert_eq!(a, b, "{width} wide");
+    }
 }
 
 

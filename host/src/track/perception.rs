@@ -184,10 +184,11 @@ pub struct GpuPerception {
     ahead: Option<Frame>,
     projector: BackProjector,
     prob: BackProjection,
-    /// The face-cleared copy and its kernel, for widths that are not a
-    /// multiple of 4 (where the grid is counted from bytes by `Cells`).
-    masked: BackProjection,
-    rect_mask: RectMask,
+    /// The face-cleared copy and its kernel, made only for widths that are
+    /// not a multiple of 4, where the back-projection runs under the byte
+    /// mask and the grid is counted from the copy by `Cells`; other widths
+    /// take the bit mask, with the grid counted in the back-projection.
+    face_cleared: Option<(BackProjection, RectMask)>,
     cells: Cells,
     /// CAMshift of the head and both hands, one dispatch.
     shift: CamShift,
@@ -218,8 +219,11 @@ impl GpuPerception {
             ahead: None,
             projector: BackProjector::new(gpu, HistParams::default())?,
             prob: BackProjection::new(gpu, width, height)?,
-            masked: BackProjection::new(gpu, width, height)?,
-            rect_mask: RectMask::new(gpu, width, height)?,
+            face_cleared: if width.is_multiple_of(4) {
+                None
+            } else {
+                Some((BackProjection::new(gpu, width, height)?, RectMask::new(gpu, width, height)?))
+            },
             cells: Cells::new(gpu, GridShape::new(width, height, CELL)?, GRID_THRESHOLD)?,
             shift: CamShift::new(gpu, 3)?,
             faces,
@@ -266,14 +270,17 @@ impl GpuPerception {
     /// face cleared.
     fn record_projection(&self, enc: &mut marionette_engine::wgpu::CommandEncoder, request: &Request) -> Result<(), HostError> {
         let (gpu, slot) = (&self.gpu, &self.slots[self.current]);
-        if self.width.is_multiple_of(4) {
-            let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
-            self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, slot.skin_mask.mask_bits(), &self.prob, grid)?;
-        } else {
-            let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
-            self.projector.encode(gpu, enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
-            self.rect_mask.encode(gpu, enc, self.prob.buffer(), self.masked.buffer(), &rects)?;
-            self.cells.encode(gpu, enc, self.masked.buffer())?;
+        match &self.face_cleared {
+            None => {
+                let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
+                self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, slot.skin_mask.mask_bits(), &self.prob, grid)?;
+            }
+            Some((masked, rect_mask)) => {
+                let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
+                self.projector.encode(gpu, enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
+                rect_mask.encode(gpu, enc, self.prob.buffer(), masked.buffer(), &rects)?;
+                self.cells.encode(gpu, enc, masked.buffer())?;
+            }
         }
         Ok(())
     }
