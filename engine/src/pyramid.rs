@@ -290,9 +290,19 @@ fn storage(gpu: &Gpu, label: &str, words: u64) -> Result<wgpu::Buffer, GpuError>
     }))
 }
 
-fn bind(gpu: &Gpu, label: &str, pipeline: &wgpu::ComputePipeline, entries: &[(u32, &wgpu::Buffer)]) -> wgpu::BindGroup {
-    let entries: Vec<wgpu::BindGroupEntry<'_>> =
-        entries.iter().map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() }).collect();
+/// A bind group of `pipeline`'s auto layout: whole buffers, then texture views.
+fn bind(
+    gpu: &Gpu,
+    label: &str,
+    pipeline: &wgpu::ComputePipeline,
+    buffers: &[(u32, &wgpu::Buffer)],
+    views: &[(u32, &wgpu::TextureView)],
+) -> wgpu::BindGroup {
+    let entries: Vec<wgpu::BindGroupEntry<'_>> = buffers
+        .iter()
+        .map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() })
+        .chain(views.iter().map(|&(binding, v)| wgpu::BindGroupEntry { binding, resource: wgpu::BindingResource::TextureView(v) }))
+        .collect();
     gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some(label),
         layout: &pipeline.get_bind_group_layout(0),
@@ -391,24 +401,17 @@ impl Pyramid {
         let ii = &target.buffer;
         let (resize_bg, rows_bg, tilted_bg, columns_bg) = gpu.scoped(|| {
             let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (5, &images), (6, &ytaps_buf)];
-            let mut entries: Vec<wgpu::BindGroupEntry<'_>> =
-                buffers.iter().map(|&(binding, b)| wgpu::BindGroupEntry { binding, resource: b.as_entire_binding() }).collect();
-            entries.push(wgpu::BindGroupEntry { binding: 7, resource: wgpu::BindingResource::TextureView(&gray_view) });
-            let resize_bg = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("pyramid resize"),
-                layout: &pipelines.resize.get_bind_group_layout(0),
-                entries: &entries,
-            });
+            let resize_bg = bind(gpu, "pyramid resize", &pipelines.resize, &buffers, &[(7, &gray_view)]);
             let rows_bg =
-                bind(gpu, "integral rows", &pipelines.rows, &[(0, &int_params), (1, &table), (2, &images), (3, ii)]);
+                bind(gpu, "integral rows", &pipelines.rows, &[(0, &int_params), (1, &table), (2, &images), (3, ii)], &[]);
             let tilted_bg = tilted.then(|| {
                 let e = [(0, &int_params), (1, &table), (3, ii)];
                 (
-                    bind(gpu, "integral tilted_anti", &pipelines.tilted_anti, &e),
-                    bind(gpu, "integral tilted_main", &pipelines.tilted_main, &e),
+                    bind(gpu, "integral tilted_anti", &pipelines.tilted_anti, &e, &[]),
+                    bind(gpu, "integral tilted_main", &pipelines.tilted_main, &e, &[]),
                 )
             });
-            let columns_bg = bind(gpu, "integral columns", &pipelines.columns, &[(0, &int_params), (1, &table), (3, ii)]);
+            let columns_bg = bind(gpu, "integral columns", &pipelines.columns, &[(0, &int_params), (1, &table), (3, ii)], &[]);
             (resize_bg, rows_bg, tilted_bg, columns_bg)
         })?;
         tracing::debug!(width, height, levels = levels.len(), "pyramid planned");
@@ -474,15 +477,8 @@ impl Pyramid {
             )));
         }
         gpu.scoped(|| {
-            gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("pyramid gray"),
-                layout: &self.pipelines.gray.get_bind_group_layout(0),
-                entries: &[
-                    wgpu::BindGroupEntry { binding: 0, resource: self.pyr_params.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: wgpu::BindingResource::TextureView(frame.view()) },
-                    wgpu::BindGroupEntry { binding: 2, resource: wgpu::BindingResource::TextureView(&self.gray_view) },
-                ],
-            })
+            let views = [(1, frame.view()), (2, &self.gray_view)];
+            bind(gpu, "pyramid gray", &self.pipelines.gray, &[(0, &self.pyr_params)], &views)
         })
     }
 
