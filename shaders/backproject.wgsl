@@ -51,9 +51,16 @@ struct Params {
     ex_y0: u32,
     ex_x1: u32,
     ex_y1: u32,
+    // back_project_skin_grid: the skin kernel's colour box (shaders/skin.wgsl
+    // Params: Y - y_lo <= y_span, and the Cr and Cb boxes as intervals of
+    // R - Y and B - Y, all compared as u32).
+    y_lo: i32,
+    y_span: u32,
+    cr_lo: i32,
+    cr_span: u32,
+    cb_lo: i32,
+    cb_span: u32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -277,6 +284,77 @@ fn grid_count(v: u32, x: u32, y: u32) -> u32 {
         n += select(0u, 1u, counted & (((v >> (8u * b)) & 0xffu) >= t));
     }
     return n;
+}
+
+// ---------------------------------------------------------------- with the skin test
+
+// back_project_bits_grid with the skin mask's colour box tested in place of
+// reading its bits: one invocation per 32-pixel row segment of a frame whose
+// width is a multiple of 16 (each segment then starts on a texel: its 96
+// bytes are six texels, the last segment of a row may be 16 pixels, three),
+// the bits computed as shaders/skin.wgsl skin_color_quads does (no
+// morphology), then the 4-pixel groups with skin projected and counted. The
+// host clears `prob` and `grid` first.
+const SKIN_R2Y: i32 = 4899;
+const SKIN_G2Y: i32 = 9617;
+const SKIN_B2Y: i32 = 1868;
+const SKIN_SHIFT: u32 = 14u;
+
+// skin.wgsl skin_ok: OpenCV's fixed-point Y, then the three boxes.
+fn skin_bit(r: u32, g: u32, b: u32, i: u32) -> u32 {
+    let ri = i32(r);
+    let bi = i32(b);
+    let y = (ri * SKIN_R2Y + i32(g) * SKIN_G2Y + bi * SKIN_B2Y + (1 << (SKIN_SHIFT - 1u))) >> SKIN_SHIFT;
+    let ok = (u32(y - params.y_lo) <= params.y_span) & (u32(ri - y - params.cr_lo) <= params.cr_span)
+        & (u32(bi - y - params.cb_lo) <= params.cb_span);
+    return select(0u, 1u << i, ok);
+}
+
+// Skin bits i..i+3 of the 4 pixels in words f0 f1 f2.
+fn skin_four(f0: u32, f1: u32, f2: u32, i: u32) -> u32 {
+    return skin_bit(f0 & 0xffu, (f0 >> 8u) & 0xffu, (f0 >> 16u) & 0xffu, i)
+        | skin_bit(f0 >> 24u, f1 & 0xffu, (f1 >> 8u) & 0xffu, i + 1u)
+        | skin_bit((f1 >> 16u) & 0xffu, f1 >> 24u, f2 & 0xffu, i + 2u)
+        | skin_bit((f2 >> 8u) & 0xffu, (f2 >> 16u) & 0xffu, f2 >> 24u, i + 3u);
+}
+
+// Skin bits of 16 pixels (three texels from texel t), from bit i.
+fn skin_sixteen(t: u32, i: u32) -> u32 {
+    let q0 = frame_quad(t);
+    let q1 = frame_quad(t + 1u);
+    let q2 = frame_quad(t + 2u);
+    return skin_four(q0.x, q0.y, q0.z, i) | skin_four(q0.w, q1.x, q1.y, i + 4u)
+        | skin_four(q1.z, q1.w, q2.x, i + 8u) | skin_four(q2.y, q2.z, q2.w, i + 12u);
+}
+
+@compute @workgroup_size(256)
+fn back_project_skin_grid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    let id = (wid.y * params.groups_x + wid.x) * WG + lid;
+    let wpr = (params.width + 31u) / 32u;
+    let height = params.pixels / params.width;
+    if id >= wpr * height {
+        return;
+    }
+    let y = id / wpr;
+    let x0 = 32u * (id - y * wpr);
+    let first = y * params.width + x0;
+    // First texel: 3 * first bytes, a multiple of 16.
+    let t = (3u * first) >> 4u;
+    var rest = skin_sixteen(t, 0u);
+    if x0 + 32u <= params.width {
+        rest |= skin_sixteen(t + 3u, 16u);
+    }
+    let q0 = first / 4u;
+    while rest != 0u {
+        let g = next_group(&rest);
+        let v = project_four(q0 + g.x) & expand_nibble(g.y);
+        prob[q0 + g.x] = v;
+        let x = x0 + 4u * g.x;
+        let n = grid_count(v, x, y);
+        if n != 0u {
+            atomicAdd(&grid[(y / 4u) * params.cols + x / 4u], n);
+        }
+    }
 }
 
 // ---------------------------------------------------------------- histogram

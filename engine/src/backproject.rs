@@ -22,6 +22,7 @@ use wgpu::util::DeviceExt;
 
 use crate::camshift::Window;
 use crate::cells::Cells;
+use crate::skin::SkinParams;
 use crate::{Gpu, GpuError, GpuFrame};
 
 /// The WGSL source (`shaders/backproject.wgsl`).
@@ -306,6 +307,22 @@ pub mod cpu {
         }
         Ok(out)
     }
+
+    /// The twin of `back_project_skin_grid`'s back-projection
+    /// ([`super::BackProjector::encode_skin_grid`]): under the skin mask of
+    /// `skin`'s colour box alone (no morphology), as the skin kernel's CPU
+    /// twin computes it. The grid is `cells::cpu::count_cells` of the result.
+    pub fn back_project_skin(
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        model: &HsModel,
+        skin: &crate::skin::SkinParams,
+    ) -> Result<Vec<u8>, GpuError> {
+        check_frame(rgb, width, height, None)?;
+        let mask = crate::skin::cpu::skin_mask(rgb, width, height, &skin.raw());
+        back_project(rgb, width, height, model, Some(&mask))
+    }
 }
 
 /// A back-projection on the GPU: one u8 probability per pixel, packed 4 per
@@ -372,7 +389,9 @@ struct Params {
     threshold: u32,
     cols: u32,
     excluded: [u32; 4],
-    _pad: [u32; 3],
+    /// The skin box of `back_project_skin_grid` (`skin::Uniform`'s y, cr, cb).
+    skin_box: [i32; 6],
+    _pad: u32,
 }
 
 /// A 2-D dispatch of `invocations` in workgroups of [`WORKGROUP`].
@@ -398,10 +417,12 @@ pub struct BackProjector {
     project: wgpu::ComputePipeline,
     project_bits: wgpu::ComputePipeline,
     project_bits_grid: wgpu::ComputePipeline,
+    project_skin_grid: wgpu::ComputePipeline,
     histogram: wgpu::ComputePipeline,
     tables: wgpu::Buffer,
     project_params: wgpu::Buffer,
     bits_params: wgpu::Buffer,
+    skin_params: wgpu::Buffer,
     hist_params: wgpu::Buffer,
     counts: wgpu::Buffer,
     /// Bound as the mask when there is none (the shader does not read it).
@@ -452,6 +473,7 @@ impl BackProjector {
         let project = gpu.compute_pipeline("backproject", &module, "back_project")?;
         let project_bits = gpu.compute_pipeline("backproject bits", &module, "back_project_bits")?;
         let project_bits_grid = gpu.compute_pipeline("backproject bits grid", &module, "back_project_bits_grid")?;
+        let project_skin_grid = gpu.compute_pipeline("backproject skin grid", &module, "back_project_skin_grid")?;
         let histogram = gpu.compute_pipeline("backproject", &module, "histogram")?;
         let dev = gpu.device();
         let mut words = vec![0u32; TABLE_WORDS as usize];
@@ -490,10 +512,12 @@ impl BackProjector {
             project,
             project_bits,
             project_bits_grid,
+            project_skin_grid,
             histogram,
             tables,
             project_params: uniform("backproject params"),
             bits_params: uniform("backproject bits params"),
+            skin_params: uniform("backproject skin params"),
             hist_params: uniform("histogram params"),
             counts,
             no_mask,
@@ -687,7 +711,7 @@ impl BackProjector {
         bits: &wgpu::Buffer,
         out: &BackProjection,
     ) -> Result<(), GpuError> {
-        self.record_bits(gpu, encoder, frame, bits, out, None)
+        self.record_bits(gpu, encoder, frame, MaskSource::Bits(bits), out, None)
     }
 
     /// [`BackProjector::encode_bits`], and in the same pass the occupancy
@@ -705,21 +729,35 @@ impl BackProjector {
         out: &BackProjection,
         grid: GridCount<'_>,
     ) -> Result<(), GpuError> {
-        let s = grid.cells.shape();
-        if (s.width, s.height, s.cell) != (frame.width(), frame.height(), 4) {
+        check_grid(frame, &grid)?;
+        self.record_bits(gpu, encoder, frame, MaskSource::Bits(bits), out, Some(grid))?;
+        grid.cells.encode_readback(encoder);
+        Ok(())
+    }
+
+    /// [`BackProjector::encode_bits_grid`] under the skin kernel's colour
+    /// box tested in place (`skin`: its Y, Cr and Cb boxes, no morphology,
+    /// no HSV box) instead of a bit mask: the same `out` and grid as
+    /// [`crate::skin::Skin::record`] with `skin.raw()` followed by
+    /// `encode_bits_grid` on its bits, in one pass that reads the frame once
+    /// and writes no mask. The frame width must be a multiple of 16.
+    pub fn encode_skin_grid(
+        &self,
+        gpu: &Gpu,
+        encoder: &mut wgpu::CommandEncoder,
+        frame: &GpuFrame,
+        skin: &SkinParams,
+        out: &BackProjection,
+        grid: GridCount<'_>,
+    ) -> Result<(), GpuError> {
+        if skin.hsv.is_some() {
             return Err(GpuError::Input {
                 kernel: "backproject",
-                reason: format!(
-                    "a grid of {}x{} with cells of {} for a {}x{} frame (want the frame's size and cells of 4)",
-                    s.width,
-                    s.height,
-                    s.cell,
-                    frame.width(),
-                    frame.height()
-                ),
+                reason: "the in-place skin test has the YCrCb box only (run the skin kernel for an HSV box)".into(),
             });
         }
-        self.record_bits(gpu, encoder, frame, bits, out, Some(grid))?;
+        check_grid(frame, &grid)?;
+        self.record_bits(gpu, encoder, frame, MaskSource::Skin(skin), out, Some(grid))?;
         grid.cells.encode_readback(encoder);
         Ok(())
     }
@@ -729,19 +767,27 @@ impl BackProjector {
         gpu: &Gpu,
         encoder: &mut wgpu::CommandEncoder,
         frame: &GpuFrame,
-        bits: &wgpu::Buffer,
+        mask: MaskSource<'_>,
         out: &BackProjection,
         grid: Option<GridCount<'_>>,
     ) -> Result<(), GpuError> {
         let (w, h) = (frame.width(), frame.height());
         let fail = |reason: String| Err(GpuError::Input { kernel: "backproject", reason });
         self.check_projection(frame, out)?;
-        if !w.is_multiple_of(4) {
-            return fail(format!("a bit mask needs a width that is a multiple of 4, not {w}"));
-        }
         let words = w.div_ceil(32) * h;
-        if bits.size() < u64::from(words) * 4 {
-            return fail(format!("bit mask of {} bytes for a {w}x{h} frame (want {})", bits.size(), words * 4));
+        match mask {
+            MaskSource::Bits(bits) => {
+                if !w.is_multiple_of(4) {
+                    return fail(format!("a bit mask needs a width that is a multiple of 4, not {w}"));
+                }
+                if bits.size() < u64::from(words) * 4 {
+                    return fail(format!("bit mask of {} bytes for a {w}x{h} frame (want {})", bits.size(), words * 4));
+                }
+            }
+            MaskSource::Skin(_) if !w.is_multiple_of(16) => {
+                return fail(format!("the in-place skin test needs a width that is a multiple of 16, not {w}"));
+            }
+            MaskSource::Skin(_) => {}
         }
         let (gx, gy) = dispatch_2d(words);
         let mut p = Params {
@@ -760,15 +806,23 @@ impl BackProjector {
             let e = excluded.map_or(Window::default(), |e| e.clip(w, h));
             p.excluded = [e.x as u32, e.y as u32, (e.x + e.width) as u32, (e.y + e.height) as u32];
         }
-        gpu.queue().write_buffer(&self.bits_params, 0, bytemuck::bytes_of(&p));
-        let pipeline = if grid.is_some() { &self.project_bits_grid } else { &self.project_bits };
-        let mut entries = vec![
-            entry(0, &self.bits_params),
-            frame_entry(1, frame),
-            entry(3, &self.tables),
-            entry(4, out.buffer()),
-            entry(6, bits),
-        ];
+        if let MaskSource::Skin(skin) = mask {
+            let u = crate::skin::Uniform::new(w, h, skin);
+            p.skin_box = [u.y_lo, u.y_span as i32, u.cr_lo, u.cr_span as i32, u.cb_lo, u.cb_span as i32];
+        }
+        // Each path its own uniform (a write lands at the next submission,
+        // so two paths in one encoder must not share one).
+        let uniform = if matches!(mask, MaskSource::Skin(_)) { &self.skin_params } else { &self.bits_params };
+        gpu.queue().write_buffer(uniform, 0, bytemuck::bytes_of(&p));
+        let pipeline = match (mask, grid.is_some()) {
+            (MaskSource::Skin(_), _) => &self.project_skin_grid,
+            (MaskSource::Bits(_), true) => &self.project_bits_grid,
+            (MaskSource::Bits(_), false) => &self.project_bits,
+        };
+        let mut entries = vec![entry(0, uniform), frame_entry(1, frame), entry(3, &self.tables), entry(4, out.buffer())];
+        if let MaskSource::Bits(bits) = mask {
+            entries.push(entry(6, bits));
+        }
         if let Some(GridCount { cells, .. }) = grid {
             entries.push(entry(7, cells.buffer()));
             encoder.clear_buffer(cells.buffer(), 0, None);
@@ -804,6 +858,33 @@ impl BackProjector {
             r
         })?
     }
+}
+
+/// What gates a bit-mask back-projection: the skin kernel's bits, or its
+/// colour box tested in the pass.
+#[derive(Debug, Clone, Copy)]
+enum MaskSource<'a> {
+    Bits(&'a wgpu::Buffer),
+    Skin(&'a SkinParams),
+}
+
+/// The grid has the frame's size and cells of 4 pixels.
+fn check_grid(frame: &GpuFrame, grid: &GridCount<'_>) -> Result<(), GpuError> {
+    let s = grid.cells.shape();
+    if (s.width, s.height, s.cell) != (frame.width(), frame.height(), 4) {
+        return Err(GpuError::Input {
+            kernel: "backproject",
+            reason: format!(
+                "a grid of {}x{} with cells of {} for a {}x{} frame (want the frame's size and cells of 4)",
+                s.width,
+                s.height,
+                s.cell,
+                frame.width(),
+                frame.height()
+            ),
+        });
+    }
+    Ok(())
 }
 
 fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {

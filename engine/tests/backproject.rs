@@ -435,3 +435,73 @@ fn the_bit_mask_path_is_the_byte_mask_path() {
     let err = proj.encode_bits(gpu, &mut enc, &frame, &buf, &out).unwrap_err();
     assert!(err.to_string().contains("multiple of 4"), "{err}");
 }
+
+/// The back-projection with the skin test in the pass equals, image and
+/// grid, the CPU twins composed (skin colour box without morphology, then
+/// the back-projection under it, then the grid of a face-cleared copy), and
+/// the GPU's two-step path (the skin kernel's raw bits, then
+/// `encode_bits_grid`).
+#[test]
+fn skin_grid_pass_matches_skin_then_bits_grid() {
+    use marionette_engine::skin::{Range, Skin, SkinMask, SkinParams};
+    let Some(gpu) = test_gpu() else { return };
+    let gpu = &gpu;
+    let skin = Skin::new(gpu).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let narrow = SkinParams { y: Range::new(60, 230), cr: Range::new(138, 165), ..SkinParams::default() };
+    for &(w, h, params) in &[(64u32, 48u32, SkinParams::default()), (48, 7, SkinParams::default()), (80, 33, narrow), (16, 1, SkinParams::default())] {
+        let rgb = random_rgb(&mut rng, (w * h) as usize);
+        let hist = HistParams::default();
+        let frame = GpuFrame::new(gpu, w, h).unwrap();
+        frame.upload(gpu, &rgb).unwrap();
+        let mut proj = BackProjector::new(gpu, hist).unwrap();
+        let model = HsModel::from_counts(hist, bp::histogram(&rgb, w, h, Window::new(0, 0, w as i32, h as i32), None, &hist).unwrap()).unwrap();
+        proj.set_model(gpu, model.clone()).unwrap();
+        let want = bp::back_project_skin(&rgb, w, h, &model, &params).unwrap();
+        assert!(want.iter().any(|&p| p > 0), "{w}x{h}: something is back-projected");
+        assert!(want.contains(&0), "{w}x{h}: something is not skin");
+        let shape = GridShape::new(w, h, 4).unwrap();
+        let grid = Cells::new(gpu, shape, 32).unwrap();
+        let two_step_grid = Cells::new(gpu, shape, 32).unwrap();
+        let mask = SkinMask::new(gpu, w, h, &params.raw()).unwrap();
+        let binding = skin.bind(gpu, &frame, &mask).unwrap();
+        let out = BackProjection::new(gpu, w, h).unwrap();
+        let two_step = BackProjection::new(gpu, w, h).unwrap();
+        for excluded in [None, Some(Window::new(w as i32 / 4, h as i32 / 4, w as i32 / 2 + 1, h as i32 / 2 + 1))] {
+            // Stale values in `out` must not survive.
+            proj.run(gpu, &frame, None, &out).unwrap();
+            let mut enc = gpu.device().create_command_encoder(&Default::default());
+            proj.encode_skin_grid(gpu, &mut enc, &frame, &params, &out, GridCount { cells: &grid, excluded }).unwrap();
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                skin.record(&mut pass, &binding);
+            }
+            proj.encode_bits_grid(gpu, &mut enc, &frame, mask.mask_bits(), &two_step, GridCount { cells: &two_step_grid, excluded }).unwrap();
+            gpu.queue().submit(Some(enc.finish()));
+            let mut cleared = want.clone();
+            if let Some(e) = excluded {
+                cells_cpu::clear_rects(&mut cleared, w, &[[e.x, e.y, e.width, e.height]]);
+            }
+            let mut expect = vec![0; shape.len()];
+            cells_cpu::count_cells(&cleared, shape, 32, &mut expect).unwrap();
+            assert_eq!(out.read(gpu).unwrap(), want, "{w}x{h} {params:?}: in-place skin test vs the CPU twins");
+            assert_eq!(grid.read(gpu).unwrap(), expect, "{w}x{h} grid excluding {excluded:?}");
+            assert_eq!(two_step.read(gpu).unwrap(), want, "{w}x{h}: the two-step GPU path");
+            assert_eq!(two_step_grid.read(gpu).unwrap(), expect, "{w}x{h}: the two-step grid");
+        }
+    }
+    // Refused with a reason: a width that is not a multiple of 16, an HSV box.
+    let rgb = random_rgb(&mut rng, 40 * 2);
+    let frame = GpuFrame::new(gpu, 40, 2).unwrap();
+    frame.upload(gpu, &rgb).unwrap();
+    let mut proj = BackProjector::new(gpu, HistParams::default()).unwrap();
+    proj.set_model(gpu, HsModel::from_counts(HistParams::default(), bp::histogram(&rgb, 40, 2, Window::new(0, 0, 40, 2), None, &HistParams::default()).unwrap()).unwrap()).unwrap();
+    let out = BackProjection::new(gpu, 40, 2).unwrap();
+    let grid = Cells::new(gpu, GridShape::new(40, 2, 4).unwrap(), 32).unwrap();
+    let mut enc = gpu.device().create_command_encoder(&Default::default());
+    let err = proj.encode_skin_grid(gpu, &mut enc, &frame, &SkinParams::default(), &out, GridCount { cells: &grid, excluded: None }).unwrap_err();
+    assert!(err.to_string().contains("multiple of 16"), "{err}");
+    let hsv = SkinParams { hsv: Some(Default::default()), ..SkinParams::default() };
+    let err = proj.encode_skin_grid(gpu, &mut enc, &frame, &hsv, &out, GridCount { cells: &grid, excluded: None }).unwrap_err();
+    assert!(err.to_string().contains("HSV"), "{err}");
+}
