@@ -72,3 +72,19 @@ fn camshift_validates_for_every_lane_count() {
     }
     assert!(marionette_engine::camshift::shader_source(8).is_err());
 }
+
+/// The back-projection's in-place skin test uses the skin kernel's fixed
+/// point Y (WGSL has no includes: the constants are declared twice).
+#[test]
+fn backproject_skin_test_shares_the_skin_constants() {
+    use marionette_engine::skin::{B2Y, G2Y, R2Y, SHIFT};
+    let src = marionette_engine::shaders::source("backproject.wgsl").expect("registered");
+    for want in [
+        format!("const SKIN_R2Y: i32 = {R2Y};"),
+        format!("const SKIN_G2Y: i32 = {G2Y};"),
+        format!("const SKIN_B2Y: i32 = {B2Y};"),
+        format!("const SKIN_SHIFT: u32 = {SHIFT}u;"),
+    ] {
+        assert!(src.contains(&want), "backproject.wgsl declares {want}");
+    }
+}
