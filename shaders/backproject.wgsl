@@ -60,7 +60,17 @@ struct Params {
     cr_span: u32,
     cb_lo: i32,
     cb_span: u32,
-    _pad0: u32,
+    // Regions of interest (every back-projection entry point): pixels
+    // outside all `region_count` rectangles (x0, y0, x1, y1) project to 0;
+    // none: the whole frame.
+    region_count: u32,
+    regions: array<vec4<u32>, 3>,
+    // back_project_skin_grid runs only on the segments that meet a region:
+    // per region its segment columns, rows (first segment column, columns,
+    // first row, rows) and where its invocations start (.w: all of them);
+    // without regions one span, the whole frame.
+    spans: array<vec4<u32>, 3>,
+    span_start: vec4<u32>,
 }
 
 @group(0) @binding(0) var<uniform> params: Params;
@@ -157,17 +167,52 @@ fn project_four(q: u32) -> u32 {
         | (prob_of(byte_of(w2, 1u), byte_of(w2, 2u), byte_of(w2, 3u)) << 24u);
 }
 
+// Bits lo..hi-1 (0 <= lo <= hi <= 32).
+fn bit_span(lo: u32, hi: u32) -> u32 {
+    let below_hi = select((1u << hi) - 1u, 0xffffffffu, hi >= 32u);
+    let below_lo = select((1u << lo) - 1u, 0xffffffffu, lo >= 32u);
+    return below_hi & ~below_lo;
+}
+
+// The pixels x0..x0+31 of row y inside a region, as bits (bit i: x0 + i);
+// all of them when there are no regions.
+fn region_bits(x0: u32, y: u32) -> u32 {
+    var m = select(0u, 0xffffffffu, params.region_count == 0u);
+    for (var r = 0u; r < params.region_count; r++) {
+        let b = params.regions[r];
+        let lo = min(max(b.x, x0), x0 + 32u) - x0;
+        let hi = min(max(b.z, x0), x0 + 32u) - x0;
+        m |= select(0u, bit_span(lo, hi), (y >= b.y) & (y < b.w));
+    }
+    return m;
+}
+
+// The bytes of pixels 4q..4q+3 inside a region (0xff each); all without regions.
+fn region_bytes(q: u32) -> u32 {
+    if params.region_count == 0u {
+        return 0xffffffffu;
+    }
+    var m = 0u;
+    for (var k = 0u; k < 4u; k++) {
+        let p = 4u * q + k;
+        let y = p / params.width;
+        let x = p - y * params.width;
+        m |= select(0u, 0xffu << (8u * k), (region_bits(x, y) & 1u) != 0u);
+    }
+    return m;
+}
+
 // Pixels 4q..4q+3 -> prob[q].
 fn project_word(q: u32) {
-    // Masked out (no skin in these 4 pixels, most of a frame): 0 without
-    // converting them.
-    var m = 0xffffffffu;
+    // Masked out (no skin in these 4 pixels, most of a frame) or outside
+    // the regions: 0 without converting them.
+    var m = region_bytes(q);
     if params.use_mask != 0u {
-        m = mask[q];
-        if m == 0u {
-            prob[q] = 0u;
-            return;
-        }
+        m &= mask[q];
+    }
+    if m == 0u {
+        prob[q] = 0u;
+        return;
     }
     let first = q * 4u;
     var out = 0u;
@@ -228,6 +273,8 @@ fn segment(id: u32) -> vec4<u32> {
     // Only the 4-pixel groups inside the row (padding bits should be 0 anyway).
     let n = min(params.width - min(x0, params.width), 32u) / 4u;
     m &= select((1u << (4u * n)) - 1u, 0xffffffffu, n >= 8u);
+    // Only the groups with a pixel in a region, those pixels alone.
+    m &= region_bits(x0, y);
     return vec4<u32>(m, y, x0, (y * params.width + x0) / 4u);
 }
 
@@ -327,16 +374,37 @@ fn skin_sixteen(t: u32, i: u32) -> u32 {
         | skin_four(q1.z, q1.w, q2.x, i + 8u) | skin_four(q2.y, q2.z, q2.w, i + 12u);
 }
 
+// Invocation `id`'s segment (its row and first pixel) and whether it is the
+// segment's owner: the first region whose span holds it (overlapping spans
+// meet some segments twice; only the owner writes, so the grid counts once).
+// llvmpipe runs every instruction of a kernel for every batch of lanes
+// whatever their branches say, so segments away from the regions are not
+// skipped in the kernel but left out of the dispatch.
+fn span_segment(id: u32) -> vec3<u32> {
+    let st = params.span_start;
+    let r = select(select(2u, 1u, id < st.z), 0u, id < st.y);
+    let sp = params.spans[r];
+    let start = select(select(st.z, st.y, r == 1u), 0u, r == 0u);
+    let local = id - start;
+    let row = sp.z + local / max(sp.y, 1u);
+    let col = sp.x + local % max(sp.y, 1u);
+    var owner = id < st.w;
+    for (var k = 0u; k < r; k++) {
+        let o = params.spans[k];
+        owner &= !((col >= o.x) & (col < o.x + o.y) & (row >= o.z) & (row < o.z + o.w));
+    }
+    return vec3<u32>(row, 32u * col, select(0u, 1u, owner));
+}
+
 @compute @workgroup_size(256)
 fn back_project_skin_grid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    let id = (wid.y * params.groups_x + wid.x) * WG + lid;
-    let wpr = (params.width + 31u) / 32u;
-    let height = params.pixels / params.width;
-    if id >= wpr * height {
+    let seg = span_segment((wid.y * params.groups_x + wid.x) * WG + lid);
+    if seg.z == 0u {
         return;
     }
-    let y = id / wpr;
-    let x0 = 32u * (id - y * wpr);
+    let y = seg.x;
+    let x0 = seg.y;
+    let keep = region_bits(x0, y);
     let first = y * params.width + x0;
     // First texel: 3 * first bytes, a multiple of 16.
     let t = (3u * first) >> 4u;
@@ -344,6 +412,7 @@ fn back_project_skin_grid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_
     if x0 + 32u <= params.width {
         rest |= skin_sixteen(t + 3u, 16u);
     }
+    rest &= keep;
     let q0 = first / 4u;
     while rest != 0u {
         let g = next_group(&rest);

@@ -308,6 +308,30 @@ pub mod cpu {
         Ok(out)
     }
 
+    /// The twin of [`super::BackProjector::set_regions`]: zeroes the pixels
+    /// of `prob` (`width` wide) outside every region (clipped to the
+    /// frame); no regions: nothing.
+    pub fn clear_outside(prob: &mut [u8], width: u32, regions: &[Window]) {
+        if regions.is_empty() || width == 0 {
+            return;
+        }
+        let height = (prob.len() / width as usize) as u32;
+        let clipped: Vec<Window> = regions.iter().map(|r| r.clip(width, height)).collect();
+        let mut keep = vec![false; width as usize];
+        for (y, row) in prob.chunks_exact_mut(width as usize).enumerate() {
+            let y = y as i32;
+            keep.fill(false);
+            for r in clipped.iter().filter(|r| y >= r.y && y < r.y + r.height) {
+                keep[r.x as usize..(r.x + r.width) as usize].fill(true);
+            }
+            for (p, &k) in row.iter_mut().zip(&keep) {
+                if !k {
+                    *p = 0;
+                }
+            }
+        }
+    }
+
     /// The twin of `back_project_skin_grid`'s back-projection
     /// ([`super::BackProjector::encode_skin_grid`]): under the skin mask of
     /// `skin`'s colour box alone (no morphology), as the skin kernel's CPU
@@ -391,8 +415,19 @@ struct Params {
     excluded: [u32; 4],
     /// The skin box of `back_project_skin_grid` (`skin::Uniform`'s y, cr, cb).
     skin_box: [i32; 6],
-    _pad: u32,
+    /// The regions of interest (x0, y0, x1, y1, clipped), `region_count` of them.
+    region_count: u32,
+    regions: [[u32; 4]; MAX_REGIONS],
+    /// `back_project_skin_grid`'s dispatch: per region (first segment
+    /// column, columns, first row, rows), and where each region's
+    /// invocations start (`.3`: all of them).
+    spans: [[u32; 4]; MAX_REGIONS],
+    span_start: [u32; 4],
 }
+
+/// The most regions of interest a back-projection takes
+/// ([`BackProjector::set_regions`]).
+pub const MAX_REGIONS: usize = 3;
 
 /// A 2-D dispatch of `invocations` in workgroups of [`WORKGROUP`].
 fn dispatch_2d(invocations: u32) -> (u32, u32) {
@@ -414,6 +449,8 @@ pub struct GridCount<'a> {
 pub struct BackProjector {
     params: HistParams,
     model: Option<HsModel>,
+    /// Regions of interest of every back-projection; empty: the whole frame.
+    regions: Vec<Window>,
     project: wgpu::ComputePipeline,
     project_bits: wgpu::ComputePipeline,
     project_bits_grid: wgpu::ComputePipeline,
@@ -509,6 +546,7 @@ impl BackProjector {
         Ok(Self {
             params,
             model: None,
+            regions: Vec::new(),
             project,
             project_bits,
             project_bits_grid,
@@ -526,6 +564,49 @@ impl BackProjector {
 
     pub fn params(&self) -> &HistParams {
         &self.params
+    }
+
+    /// Restricts every back-projection that follows to `regions` (at most
+    /// [`MAX_REGIONS`]): pixels outside all of them project to 0 and are
+    /// not counted in a grid; empty: the whole frame (the default). The CPU
+    /// twin is [`cpu::clear_outside`]. The histogram is not affected.
+    /// [`BackProjector::encode_skin_grid`] dispatches only the 32-pixel
+    /// segments that meet a region, so its cost follows their area; the
+    /// mask paths still visit every segment (on llvmpipe a branch saves
+    /// nothing: each batch of lanes runs every instruction of the kernel).
+    pub fn set_regions(&mut self, regions: &[Window]) -> Result<(), GpuError> {
+        if regions.len() > MAX_REGIONS {
+            return Err(GpuError::Input {
+                kernel: "backproject",
+                reason: format!("{} regions of interest (at most {MAX_REGIONS})", regions.len()),
+            });
+        }
+        self.regions = regions.to_vec();
+        Ok(())
+    }
+
+    /// The regions in `p`, clipped to a `w` x `h` frame, and the spans of
+    /// 32-pixel segments that meet them (the whole frame without regions);
+    /// returns the segments of all spans.
+    fn put_regions(&self, p: &mut Params, w: u32, h: u32) -> u32 {
+        p.region_count = self.regions.len() as u32;
+        for (slot, r) in p.regions.iter_mut().zip(&self.regions) {
+            let c = r.clip(w, h);
+            *slot = [c.x as u32, c.y as u32, (c.x + c.width) as u32, (c.y + c.height) as u32];
+        }
+        let mut spans = [[0u32; 4]; MAX_REGIONS];
+        if self.regions.is_empty() {
+            spans[0] = [0, w.div_ceil(32), 0, h];
+        } else {
+            for (span, r) in spans.iter_mut().zip(&p.regions) {
+                let (c0, c1) = (r[0] / 32, r[2].div_ceil(32));
+                *span = [c0, c1 - c0, r[1], r[3] - r[1]];
+            }
+        }
+        let sizes = spans.map(|s| s[1] * s[3]);
+        p.spans = spans;
+        p.span_start = [0, sizes[0], sizes[0] + sizes[1], sizes[0] + sizes[1] + sizes[2]];
+        p.span_start[3]
     }
 
     /// The model in use, if one was set.
@@ -667,7 +748,7 @@ impl BackProjector {
         self.check_mask(frame, mask)?;
         let pixels = frame.width() * frame.height();
         let (gx, gy) = dispatch_2d(pixels.div_ceil(4).div_ceil(WORDS_PER_INVOCATION));
-        let p = Params {
+        let mut p = Params {
             pixels,
             width: frame.width(),
             smin: u32::from(self.params.smin),
@@ -677,6 +758,7 @@ impl BackProjector {
             groups_x: gx,
             ..Params::default()
         };
+        let _ = self.put_regions(&mut p, frame.width(), frame.height());
         gpu.queue().write_buffer(&self.project_params, 0, bytemuck::bytes_of(&p));
         let bind = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("backproject"),
@@ -789,7 +871,7 @@ impl BackProjector {
             }
             MaskSource::Skin(_) => {}
         }
-        let (gx, gy) = dispatch_2d(words);
+        let (gx, mut gy) = dispatch_2d(words);
         let mut p = Params {
             pixels: w * h,
             width: w,
@@ -805,6 +887,10 @@ impl BackProjector {
             p.cols = cells.shape().cols;
             let e = excluded.map_or(Window::default(), |e| e.clip(w, h));
             p.excluded = [e.x as u32, e.y as u32, (e.x + e.width) as u32, (e.y + e.height) as u32];
+        }
+        let segments = self.put_regions(&mut p, w, h);
+        if let MaskSource::Skin(_) = mask {
+            (p.groups_x, gy) = dispatch_2d(segments);
         }
         if let MaskSource::Skin(skin) = mask {
             let u = crate::skin::Uniform::new(w, h, skin);
@@ -838,7 +924,7 @@ impl BackProjector {
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("backproject bits"), timestamp_writes: None });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &bind, &[]);
-        pass.dispatch_workgroups(gx, gy, 1);
+        pass.dispatch_workgroups(p.groups_x, gy, 1);
         Ok(())
     }
 

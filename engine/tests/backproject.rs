@@ -505,3 +505,86 @@ fn skin_grid_pass_matches_skin_then_bits_grid() {
     let err = proj.encode_skin_grid(gpu, &mut enc, &frame, &hsv, &out, GridCount { cells: &grid, excluded: None }).unwrap_err();
     assert!(err.to_string().contains("HSV"), "{err}");
 }
+
+/// Regions of interest: every back-projection path (in-place skin test,
+/// bit mask with the grid, byte mask) gives the whole-frame result with the
+/// pixels outside the regions zeroed (`cpu::clear_outside`), and its grid
+/// counts only what is left, once where regions overlap.
+#[test]
+fn regions_of_interest_match_the_twin() {
+    use marionette_engine::skin::{Skin, SkinMask, SkinParams};
+    let Some(gpu) = test_gpu() else { return };
+    let gpu = &gpu;
+    let skin = Skin::new(gpu).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(41);
+    let hist = HistParams::default();
+    for &(w, h) in &[(80u32, 33u32), (112, 40), (68, 45), (62, 9)] {
+        let rgb = random_rgb(&mut rng, (w * h) as usize);
+        let frame = GpuFrame::new(gpu, w, h).unwrap();
+        frame.upload(gpu, &rgb).unwrap();
+        let mut proj = BackProjector::new(gpu, hist).unwrap();
+        let model = HsModel::from_counts(hist, bp::histogram(&rgb, w, h, Window::new(0, 0, w as i32, h as i32), None, &hist).unwrap()).unwrap();
+        proj.set_model(gpu, model.clone()).unwrap();
+        let params = SkinParams::default().raw();
+        let mask = SkinMask::new(gpu, w, h, &params).unwrap();
+        skin.run(gpu, &frame, &mask).unwrap();
+        let whole = bp::back_project_skin(&rgb, w, h, &model, &params).unwrap();
+        let (wi, hi) = (w as i32, h as i32);
+        // One inside, one across the right edge overlapping it, one across
+        // the top-left corner; then one region, and one wholly outside.
+        let sets = [
+            vec![Window::new(5, 3, 41, 11), Window::new(wi - 43, 6, 60, 9), Window::new(-4, -2, 9, 6)],
+            vec![Window::new(wi / 2, hi / 3, 17, hi / 2)],
+            vec![Window::new(wi + 5, 0, 10, 10), Window::new(3, 2, 33, hi - 4)],
+        ];
+        for regions in &sets {
+            proj.set_regions(regions).unwrap();
+            let mut want = whole.clone();
+            bp::clear_outside(&mut want, w, regions);
+            assert!(want.iter().any(|&p| p > 0) && want != whole, "{w}x{h}: the regions keep some skin and drop some");
+            let excluded = Some(Window::new(wi / 3, 0, 7, hi));
+            let mut cleared = want.clone();
+            cells_cpu::clear_rects(&mut cleared, w, &[[wi / 3, 0, 7, hi]]);
+            let shape = GridShape::new(w, h, 4).unwrap();
+            let mut expect = vec![0; shape.len()];
+            cells_cpu::count_cells(&cleared, shape, 32, &mut expect).unwrap();
+            let grid = Cells::new(gpu, shape, 32).unwrap();
+            let out = BackProjection::new(gpu, w, h).unwrap();
+            let mut paths = vec!["byte mask"];
+            if w.is_multiple_of(4) {
+                paths.push("bit mask + grid");
+            }
+            if w.is_multiple_of(16) {
+                paths.push("skin test + grid");
+            }
+            for path in paths {
+                let mut enc = gpu.device().create_command_encoder(&Default::default());
+                let with_grid = match path {
+                    "byte mask" => {
+                        proj.encode(gpu, &mut enc, &frame, Some(mask.buffer()), &out).unwrap();
+                        false
+                    }
+                    "bit mask + grid" => {
+                        proj.encode_bits_grid(gpu, &mut enc, &frame, mask.mask_bits(), &out, GridCount { cells: &grid, excluded }).unwrap();
+                        true
+                    }
+                    _ => {
+                        proj.encode_skin_grid(gpu, &mut enc, &frame, &params, &out, GridCount { cells: &grid, excluded }).unwrap();
+                        true
+                    }
+                };
+                gpu.queue().submit(Some(enc.finish()));
+                assert_eq!(out.read(gpu).unwrap(), want, "{w}x{h}, {path}, {regions:?}");
+                if with_grid {
+                    assert_eq!(grid.read(gpu).unwrap(), expect, "{w}x{h}, {path}: grid, {regions:?}");
+                }
+            }
+        }
+        // No regions again: the whole frame.
+        proj.set_regions(&[]).unwrap();
+        let out = BackProjection::new(gpu, w, h).unwrap();
+        proj.run(gpu, &frame, Some(mask.buffer()), &out).unwrap();
+        assert_eq!(out.read(gpu).unwrap(), whole, "{w}x{h}: regions cleared");
+        assert!(proj.set_regions(&[sets[1][0]; 4]).is_err(), "at most MAX_REGIONS");
+    }
+}
