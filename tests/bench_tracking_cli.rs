@@ -24,6 +24,11 @@ fn tracking_bench_reports_both_paths() {
     // The GPU path's parts, each timed alone on the last frame.
     let parts = v["results"][0]["gpu_parts"].as_array().unwrap();
     let names: Vec<&str> = parts.iter().map(|p| p[0].as_str().unwrap()).collect();
-    assert_eq!(names, ["upload", "skin mask", "back-projection + grid", "CAMshift, all parts"]);
+    // 320 is a multiple of 16: the skin colour test runs inside the
+    // back-projection; the skin mask with morphology only on face-search frames.
+    assert_eq!(
+        names,
+        ["upload", "back-projection + skin test + grid", "CAMshift, all parts", "skin mask with morphology (face search frames)"]
+    );
     assert!(parts.iter().all(|p| p[1].as_f64().unwrap() > 0.0), "{parts:?}");
 }

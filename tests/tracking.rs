@@ -12,7 +12,8 @@ use marionette_host::track::TrackLine;
 use marionette_host::track::eval::{Score, score};
 use marionette_host::track::faces::HaarFaces;
 use marionette_host::track::perception::{CpuPerception, FaceFinder, GpuPerception, SkinBlobFaces};
-use marionette_host::track::tracker::{Perception, Tracker, TrackerConfig};
+use marionette_engine::camshift::Criteria;
+use marionette_host::track::tracker::{Measurement, Perception, Rect, Request, Tracker, TrackerConfig};
 
 fn run(cfg: &SynthConfig, perception: &mut dyn Perception, frames: Option<u64>) -> (Vec<TrackLine>, Vec<TrackLine>) {
     let performer = Performer::new(cfg.clone()).expect("performer");
@@ -78,21 +79,51 @@ fn hand_to_ear_keeps_both_hands() {
     assert_acceptance("ear, textured", &s);
 }
 
+/// Counts the frames measured with regions of interest.
+struct CountRegions<'a> {
+    inner: &'a mut dyn Perception,
+    with_regions: usize,
+}
+
+impl Perception for CountRegions<'_> {
+    fn load(&mut self, frame: &marionette_host::Frame) -> Result<(), marionette_host::HostError> {
+        self.inner.load(frame)
+    }
+    fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, marionette_host::HostError> {
+        self.inner.faces(roi)
+    }
+    fn learn(&mut self, face: Rect) -> Result<(), marionette_host::HostError> {
+        self.inner.learn(face)
+    }
+    fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, marionette_host::HostError> {
+        self.with_regions += usize::from(!request.region_list().is_empty());
+        self.inner.measure(request, criteria)
+    }
+    fn prefetch(&mut self, next: &marionette_host::Frame) -> Result<(), marionette_host::HostError> {
+        self.inner.prefetch(next)
+    }
+}
+
 /// The GPU path and the CPU twins give the same track, frame for frame
-/// (with the skin-blob face finder, the fallback without a cascade).
+/// (with the skin-blob face finder, the fallback without a cascade), on
+/// frames with and without regions of interest.
 #[test]
 fn gpu_and_cpu_twins_track_identically() {
     let Some(gpu) = marionette_engine::testing::test_gpu() else { return };
-    // 640 wide: the bit-mask path (grid counted in the back-projection);
-    // 638 wide: the byte-mask path (a face-cleared copy, then the grid).
-    for width in [640, 638] {
+    // 640 wide: the skin colour test inside the back-projection, which
+    // counts the grid; 636 wide: the raw skin bits, then the back-projection
+    // with the grid; 638 wide: the raw byte mask, a face-cleared copy, then
+    // the grid.
+    for width in [640, 636, 638] {
         let cfg = SynthConfig { width, ..scene("ear", Background::Plain, 2) };
         let mut cpu = CpuPerception::new(Box::new(SkinBlobFaces));
         let mut gpu_p = GpuPerception::new(gpu, cfg.width, cfg.height, Box::new(SkinBlobFaces)).expect("gpu perception");
+        let mut counted = CountRegions { inner: &mut gpu_p, with_regions: 0 };
         let (_, a) = run(&cfg, &mut cpu, Some(40));
-        let (_, b) = run(&cfg, &mut gpu_p, Some(40));
+        let (_, b) = run(&cfg, &mut counted, Some(40));
         assert_eq!(a.len(), 40);
         assert!(a.iter().any(|l| l.right_hand.is_some() && l.left_hand.is_some()), "{width}: hands were acquired");
+        assert!((5..35).contains(&counted.with_regions), "{width}: {} of 40 frames with regions", counted.with_regions);
         assert_eq!(a, b, "{width} wide");
     }
 }

@@ -6,11 +6,12 @@
 //!
 //! Frames come from the synthetic performer, rendered before timing starts
 //! and played forwards then backwards so the motion stays continuous. Two
-//! frames are in flight: the next frame is uploaded and its skin mask runs
-//! while the host tracks this one (`Tracker::step_ahead`); the rest waits,
-//! since each frame's CAMshift windows come from the Kalman update of the
-//! frame before. Then each part of the GPU path (upload, skin mask,
-//! back-projection with the grid, CAMshift) runs alone on the last frame
+//! frames are in flight: the next frame is uploaded while the host tracks
+//! this one (`Tracker::step_ahead`); the rest waits, since each frame's
+//! CAMshift windows come from the Kalman update of the frame before. Then
+//! each part of the GPU path (upload, back-projection with the skin test
+//! and the grid, CAMshift, and the skin mask with morphology that only the
+//! face-search frames run) runs alone on the last frame
 //! (`GpuPerception::profile`), to say where the time goes.
 
 use std::time::Instant;

@@ -1,14 +1,22 @@
-//! The engine side of the tracker, twice: on the GPU (per frame, upload and
-//! skin mask, then one submission for the back-projection with its grid and
-//! CAMshift for all three parts, the hands reading the face as zero; the
-//! grid and a few hundred bytes read back) and on the CPU twins (the same
-//! kernels' CPU mirrors on a face-cleared copy: identical numbers).
+//! The engine side of the tracker, twice: on the GPU (per frame, upload,
+//! then one submission for the back-projection under the skin colour test
+//! with its grid and CAMshift for all three parts, the hands reading the
+//! face as zero; the grid and a few hundred bytes read back) and on the CPU
+//! twins (the same kernels' CPU mirrors on a face-cleared copy: identical
+//! numbers).
+//!
+//! Two skin masks: the back-projection is gated by the colour box alone
+//! (`SkinParams::raw`, tested inside the back-projection pass where the
+//! width allows), which tracks as well as the cleaned-up mask (the 100
+//! synthetic scenes of the README) at half the cost; the face finder and the
+//! colour model read the mask with OpenCV's open/close, made only for the
+//! frames they run on.
 
 use marionette_engine::backproject::{self, BackProjection, BackProjector, GridCount, HistParams, HsModel};
 use marionette_engine::camshift::{self, CamShift, Criteria, Job, JobOutput};
 use marionette_engine::cells::{self, Cells, GridShape, RectMask};
 use marionette_engine::skin::{self, Skin, SkinMask, SkinParams};
-use marionette_engine::{Gpu, GpuFrame};
+use marionette_engine::{wgpu, Gpu, GpuFrame};
 
 use super::tracker::{Grid, Measurement, Perception, Rect, Request};
 use crate::{Frame, HostError};
@@ -94,7 +102,8 @@ pub struct CpuPerception {
     skin_params: SkinParams,
     faces: Box<dyn FaceFinder>,
     frame: Option<Frame>,
-    skin: Vec<u8>,
+    /// The loaded frame's skin mask with morphology, made when first asked for.
+    skin: Option<Vec<u8>>,
     model: Option<HsModel>,
 }
 
@@ -105,7 +114,7 @@ impl CpuPerception {
             skin_params: SkinParams::default(),
             faces,
             frame: None,
-            skin: Vec::new(),
+            skin: None,
             model: None,
         }
     }
@@ -117,19 +126,21 @@ impl CpuPerception {
 
 impl Perception for CpuPerception {
     fn load(&mut self, frame: &Frame) -> Result<(), HostError> {
-        self.skin = skin::cpu::skin_mask(&frame.rgb, frame.width, frame.height, &self.skin_params);
+        self.skin = None;
         self.frame = Some(frame.clone());
         Ok(())
     }
 
     fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
-        let frame = self.frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
-        self.faces.find(frame, &self.skin, roi)
+        let f = self.frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
+        let skin = self.skin.get_or_insert_with(|| skin::cpu::skin_mask(&f.rgb, f.width, f.height, &self.skin_params));
+        self.faces.find(f, skin, roi)
     }
 
     fn learn(&mut self, face: Rect) -> Result<(), HostError> {
-        let f = self.frame()?;
-        let counts = backproject::cpu::histogram(&f.rgb, f.width, f.height, face, Some(&self.skin), &self.params)?;
+        let f = self.frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
+        let skin = self.skin.get_or_insert_with(|| skin::cpu::skin_mask(&f.rgb, f.width, f.height, &self.skin_params));
+        let counts = backproject::cpu::histogram(&f.rgb, f.width, f.height, face, Some(skin), &self.params)?;
         self.model = Some(HsModel::from_counts(self.params, counts)?);
         Ok(())
     }
@@ -138,7 +149,8 @@ impl Perception for CpuPerception {
         let f = self.frame()?;
         let model = self.model.as_ref().ok_or_else(|| HostError::Invalid("no colour model learnt yet".into()))?;
         let (w, h) = (f.width, f.height);
-        let prob = backproject::cpu::back_project(&f.rgb, w, h, model, Some(&self.skin))?;
+        let mut prob = backproject::cpu::back_project_skin(&f.rgb, w, h, model, &self.skin_params)?;
+        backproject::cpu::clear_outside(&mut prob, w, &request.region_list());
         let mut masked = prob.clone();
         if let Some(r) = request.face_mask {
             cells::cpu::clear_rects(&mut masked, w, &[[r.x, r.y, r.width, r.height]]);
@@ -153,12 +165,46 @@ impl Perception for CpuPerception {
     }
 }
 
-/// One frame on the GPU: the frame, its skin mask.
+/// A frame's skin mask on the GPU and its binding to the frame.
+#[derive(Debug)]
+struct SlotMask {
+    mask: SkinMask,
+    binding: skin::SkinBinding,
+}
+
+impl SlotMask {
+    fn new(gpu: &Gpu, skin: &Skin, frame: &GpuFrame, params: &SkinParams) -> Result<Self, HostError> {
+        let mask = SkinMask::new(gpu, frame.width(), frame.height(), params)?;
+        let binding = skin.bind(gpu, frame, &mask)?;
+        Ok(Self { mask, binding })
+    }
+
+    /// Records and submits the segmentation (does not wait).
+    fn submit(&self, gpu: &Gpu, skin: &Skin) -> Result<(), HostError> {
+        gpu.scoped(|| {
+            let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("track skin") });
+            {
+                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
+                skin.record(&mut pass, &self.binding);
+            }
+            gpu.queue().submit(Some(enc.finish()));
+        })?;
+        Ok(())
+    }
+}
+
+/// One frame on the GPU: the frame, its skin masks.
 #[derive(Debug)]
 struct Slot {
     frame_gpu: GpuFrame,
-    skin_mask: SkinMask,
-    skin_binding: skin::SkinBinding,
+    /// With morphology, for the face finder and the colour model; made only
+    /// when they ask (`fresh`).
+    skin: SlotMask,
+    fresh: bool,
+    /// The colour box alone, made at upload for the back-projection, where
+    /// the width is not a multiple of 16 (else the back-projection tests
+    /// the colour itself).
+    raw: Option<SlotMask>,
     /// The frame uploaded here (index and timestamp identify it).
     frame: Option<Frame>,
 }
@@ -169,6 +215,20 @@ impl Slot {
     }
 }
 
+/// How the back-projection gets its skin mask and its grid, by frame width.
+#[derive(Debug)]
+enum Projection {
+    /// Multiples of 16: the colour box tested in the back-projection pass,
+    /// which counts the grid (`BackProjector::encode_skin_grid`).
+    InPlace,
+    /// Other multiples of 4: the raw skin bits, then the back-projection
+    /// with the grid (`encode_bits_grid`).
+    Bits,
+    /// Other widths: under the raw byte mask, then a copy with the face
+    /// cleared and its grid (`Cells`).
+    Bytes { face_cleared: BackProjection, rect_mask: RectMask },
+}
+
 /// The GPU path. Buffers are made for one frame size; two frames can be in
 /// flight (the one being measured and the next, see [`Perception::prefetch`]).
 #[derive(Debug)]
@@ -177,6 +237,7 @@ pub struct GpuPerception {
     width: u32,
     height: u32,
     skin: Skin,
+    skin_params: SkinParams,
     slots: [Slot; 2],
     /// The slot of the loaded frame.
     current: usize,
@@ -184,11 +245,7 @@ pub struct GpuPerception {
     ahead: Option<Frame>,
     projector: BackProjector,
     prob: BackProjection,
-    /// The face-cleared copy and its kernel, made only for widths that are
-    /// not a multiple of 4, where the back-projection runs under the byte
-    /// mask and the grid is counted from the copy by `Cells`; other widths
-    /// take the bit mask, with the grid counted in the back-projection.
-    face_cleared: Option<(BackProjection, RectMask)>,
+    projection: Projection,
     cells: Cells,
     /// CAMshift of the head and both hands, one dispatch.
     shift: CamShift,
@@ -202,11 +259,22 @@ pub struct GpuPerception {
 impl GpuPerception {
     pub fn new(gpu: &Gpu, width: u32, height: u32, faces: Box<dyn FaceFinder>) -> Result<Self, HostError> {
         let skin = Skin::new(gpu)?;
+        let skin_params = SkinParams::default();
+        let projection = if width.is_multiple_of(16) {
+            Projection::InPlace
+        } else if width.is_multiple_of(4) {
+            Projection::Bits
+        } else {
+            Projection::Bytes { face_cleared: BackProjection::new(gpu, width, height)?, rect_mask: RectMask::new(gpu, width, height)? }
+        };
         let slot = || -> Result<Slot, HostError> {
             let frame_gpu = GpuFrame::new(gpu, width, height)?;
-            let skin_mask = SkinMask::new(gpu, width, height, &SkinParams::default())?;
-            let skin_binding = skin.bind(gpu, &frame_gpu, &skin_mask)?;
-            Ok(Slot { frame_gpu, skin_mask, skin_binding, frame: None })
+            let masks = SlotMask::new(gpu, &skin, &frame_gpu, &skin_params)?;
+            let raw = match projection {
+                Projection::InPlace => None,
+                _ => Some(SlotMask::new(gpu, &skin, &frame_gpu, &skin_params.raw())?),
+            };
+            Ok(Slot { frame_gpu, skin: masks, fresh: false, raw, frame: None })
         };
         let slots = [slot()?, slot()?];
         Ok(Self {
@@ -214,16 +282,13 @@ impl GpuPerception {
             width,
             height,
             skin,
+            skin_params,
             slots,
             current: 0,
             ahead: None,
             projector: BackProjector::new(gpu, HistParams::default())?,
             prob: BackProjection::new(gpu, width, height)?,
-            face_cleared: if width.is_multiple_of(4) {
-                None
-            } else {
-                Some((BackProjection::new(gpu, width, height)?, RectMask::new(gpu, width, height)?))
-            },
+            projection,
             cells: Cells::new(gpu, GridShape::new(width, height, CELL)?, GRID_THRESHOLD)?,
             shift: CamShift::new(gpu, 3)?,
             faces,
@@ -232,7 +297,8 @@ impl GpuPerception {
         })
     }
 
-    /// Uploads `frame` into slot `i` (which keeps it) and submits its skin mask.
+    /// Uploads `frame` into slot `i` (which keeps it) and submits its raw
+    /// skin mask where the back-projection needs one.
     fn upload(&mut self, i: usize, frame: Frame) -> Result<(), HostError> {
         if (frame.width, frame.height) != (self.width, self.height) {
             return Err(HostError::Invalid(format!(
@@ -240,46 +306,49 @@ impl GpuPerception {
                 frame.index, frame.width, frame.height, self.width, self.height
             )));
         }
-        let gpu = &self.gpu;
         let slot = &mut self.slots[i];
-        slot.frame_gpu.upload(gpu, &frame.rgb)?;
-        gpu.scoped(|| {
-            let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some("track load") });
-            {
-                let mut pass = enc.begin_compute_pass(&marionette_engine::wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
-                self.skin.record(&mut pass, &slot.skin_binding);
-            }
-            gpu.queue().submit(Some(enc.finish()));
-        })?;
+        slot.frame_gpu.upload(&self.gpu, &frame.rgb)?;
+        if let Some(raw) = &slot.raw {
+            raw.submit(&self.gpu, &self.skin)?;
+        }
+        slot.fresh = false;
         slot.frame = Some(frame);
         Ok(())
     }
 
-    fn slot(&self) -> &Slot {
-        &self.slots[self.current]
+    /// Submits the loaded frame's skin mask with morphology, if not yet;
+    /// returns it.
+    fn ensure_skin(&mut self) -> Result<&SkinMask, HostError> {
+        let slot = &mut self.slots[self.current];
+        if !slot.fresh {
+            slot.skin.submit(&self.gpu, &self.skin)?;
+            slot.fresh = true;
+        }
+        Ok(&slot.skin.mask)
     }
 
     pub fn gpu(&self) -> &Gpu {
         &self.gpu
     }
 
-    /// Records the back-projection of the loaded frame and the grid: under
-    /// the skin bits where the width allows (most of a frame has no skin
-    /// and costs one read a 32-pixel segment), with the grid counted in the
-    /// same pass; else under the byte mask, and the grid of a copy with the
-    /// face cleared.
-    fn record_projection(&self, enc: &mut marionette_engine::wgpu::CommandEncoder, request: &Request) -> Result<(), HostError> {
+    /// Records the back-projection of the loaded frame and the grid (the
+    /// face box not counted), by [`Projection`].
+    fn record_projection(&self, enc: &mut wgpu::CommandEncoder, request: &Request) -> Result<(), HostError> {
         let (gpu, slot) = (&self.gpu, &self.slots[self.current]);
-        match &self.face_cleared {
-            None => {
-                let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
-                self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, slot.skin_mask.mask_bits(), &self.prob, grid)?;
+        let grid = GridCount { cells: &self.cells, excluded: request.face_mask };
+        let raw = || slot.raw.as_ref().map(|r| &r.mask).ok_or_else(|| HostError::Invalid("no raw skin mask for this width".into()));
+        match &self.projection {
+            Projection::InPlace => {
+                self.projector.encode_skin_grid(gpu, enc, &slot.frame_gpu, &self.skin_params, &self.prob, grid)?;
             }
-            Some((masked, rect_mask)) => {
+            Projection::Bits => {
+                self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, raw()?.mask_bits(), &self.prob, grid)?;
+            }
+            Projection::Bytes { face_cleared, rect_mask } => {
                 let rects: Vec<cells::Rect> = request.face_mask.iter().map(|r| [r.x, r.y, r.width, r.height]).collect();
-                self.projector.encode(gpu, enc, &slot.frame_gpu, Some(slot.skin_mask.buffer()), &self.prob)?;
-                rect_mask.encode(gpu, enc, self.prob.buffer(), masked.buffer(), &rects)?;
-                self.cells.encode(gpu, enc, masked.buffer())?;
+                self.projector.encode(gpu, enc, &slot.frame_gpu, Some(raw()?.buffer()), &self.prob)?;
+                rect_mask.encode(gpu, enc, self.prob.buffer(), face_cleared.buffer(), &rects)?;
+                self.cells.encode(gpu, enc, face_cleared.buffer())?;
             }
         }
         Ok(())
@@ -288,7 +357,7 @@ impl GpuPerception {
     /// Records CAMshift of every part in one dispatch (a workgroup each) on
     /// the back-projection; the hands read the face as cleared, as the grid
     /// counts it.
-    fn record_shift(&self, enc: &mut marionette_engine::wgpu::CommandEncoder, parts: &GpuJobs) -> Result<(), HostError> {
+    fn record_shift(&self, enc: &mut wgpu::CommandEncoder, parts: &GpuJobs) -> Result<(), HostError> {
         if !parts.jobs.is_empty() {
             self.shift.encode_excluding(&self.gpu, enc, &self.prob, &parts.jobs, &parts.excluded)?;
         }
@@ -298,28 +367,32 @@ impl GpuPerception {
     /// Runs each part of the last measured frame's GPU work in a submission
     /// of its own, `repeats` times, and waits for each: `(part, median
     /// milliseconds of wall time)`, for profiling (on a software adapter the
-    /// wall time is the kernels' time plus a submission). Empty before the
-    /// first measurement.
+    /// wall time is the kernels' time plus a submission). The skin mask with
+    /// morphology runs only on the frames the face finder or the colour
+    /// model reads. Empty before the first measurement.
     pub fn profile(&self, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
         let Some((request, criteria)) = self.last else { return Ok(Vec::new()) };
         let jobs = GpuJobs::new(&request, &criteria);
         let gpu = &self.gpu;
         let slot = &self.slots[self.current];
         let Some(frame) = slot.frame.as_ref() else { return Ok(Vec::new()) };
-        type Part<'a> = (&'static str, Box<dyn Fn(&mut marionette_engine::wgpu::CommandEncoder) -> Result<(), HostError> + 'a>);
-        let parts: Vec<Part<'_>> = vec![
-            ("upload", Box::new(|_| Ok(slot.frame_gpu.upload(gpu, &frame.rgb)?))),
-            (
-                "skin mask",
-                Box::new(|enc| {
-                    let mut pass = enc.begin_compute_pass(&marionette_engine::wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
-                    self.skin.record(&mut pass, &slot.skin_binding);
-                    Ok(())
-                }),
-            ),
-            ("back-projection + grid", Box::new(|enc| self.record_projection(enc, &request))),
-            ("CAMshift, all parts", Box::new(|enc| self.record_shift(enc, &jobs))),
-        ];
+        type Part<'a> = (&'static str, Box<dyn Fn(&mut wgpu::CommandEncoder) -> Result<(), HostError> + 'a>);
+        let record_skin = |masks: &'_ SlotMask, enc: &mut wgpu::CommandEncoder| -> Result<(), HostError> {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
+            self.skin.record(&mut pass, &masks.binding);
+            Ok(())
+        };
+        let mut parts: Vec<Part<'_>> = vec![("upload", Box::new(|_| Ok(slot.frame_gpu.upload(gpu, &frame.rgb)?)))];
+        if let Some(raw) = &slot.raw {
+            parts.push(("raw skin mask", Box::new(move |enc| record_skin(raw, enc))));
+        }
+        let projection = match self.projection {
+            Projection::InPlace => "back-projection + skin test + grid",
+            _ => "back-projection + grid",
+        };
+        parts.push((projection, Box::new(|enc| self.record_projection(enc, &request))));
+        parts.push(("CAMshift, all parts", Box::new(|enc| self.record_shift(enc, &jobs))));
+        parts.push(("skin mask with morphology (face search frames)", Box::new(|enc| record_skin(&slot.skin, enc))));
         let mut out = Vec::new();
         for (name, record) in &parts {
             let mut ms = Vec::with_capacity(repeats);
@@ -327,7 +400,7 @@ impl GpuPerception {
                 gpu.wait()?;
                 let t = std::time::Instant::now();
                 gpu.scoped(|| -> Result<(), HostError> {
-                    let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some(name) });
+                    let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(name) });
                     record(&mut enc)?;
                     gpu.queue().submit(Some(enc.finish()));
                     Ok(())
@@ -362,7 +435,8 @@ impl Perception for GpuPerception {
 
     fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
         if self.skin_cpu.is_none() {
-            self.skin_cpu = Some(self.slot().skin_mask.read_mask(&self.gpu)?);
+            let gpu = self.gpu.clone();
+            self.skin_cpu = Some(self.ensure_skin()?.read_mask(&gpu)?);
         }
         let (Some(frame), Some(skin)) = (self.slots[self.current].frame.as_ref(), self.skin_cpu.as_ref()) else {
             return Err(HostError::Invalid("no frame loaded".into()));
@@ -371,17 +445,19 @@ impl Perception for GpuPerception {
     }
 
     fn learn(&mut self, face: Rect) -> Result<(), HostError> {
+        self.ensure_skin()?;
         let slot = &self.slots[self.current];
-        self.projector.learn(&self.gpu, &slot.frame_gpu, Some(slot.skin_mask.buffer()), face)?;
+        self.projector.learn(&self.gpu, &slot.frame_gpu, Some(slot.skin.mask.buffer()), face)?;
         Ok(())
     }
 
     fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError> {
         self.last = Some((*request, *criteria));
+        self.projector.set_regions(&request.region_list())?;
         let gpu = &self.gpu;
         let jobs = GpuJobs::new(request, criteria);
         gpu.scoped(|| -> Result<(), HostError> {
-            let mut enc = gpu.device().create_command_encoder(&marionette_engine::wgpu::CommandEncoderDescriptor { label: Some("track measure") });
+            let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("track measure") });
             self.record_projection(&mut enc, request)?;
             self.record_shift(&mut enc, &jobs)?;
             gpu.queue().submit(Some(enc.finish()));
@@ -393,8 +469,8 @@ impl Perception for GpuPerception {
         let head = parts;
         let shape = self.cells.shape();
         let grid = Grid { cell: CELL, cols: shape.cols, rows: shape.rows, counts };
-        // The next frame goes up, and its skin mask runs, while the host
-        // tracks this one and reads the frame after.
+        // The next frame goes up (with its raw skin mask, where the width
+        // needs one) while the host tracks this one and reads the frame after.
         if let Some(next) = self.ahead.take() {
             self.upload(1 - self.current, next)?;
         }

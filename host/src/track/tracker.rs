@@ -38,6 +38,17 @@ pub struct Request {
     pub hands: [Option<Window>; 2],
     /// The face box to clear for the hands and the grid.
     pub face_mask: Option<Rect>,
+    /// Regions of interest: when any is given, the back-projection (and so
+    /// the grid and CAMshift) sees only the pixels inside them, the rest as
+    /// 0; none: the whole frame.
+    pub regions: [Option<Rect>; 3],
+}
+
+impl Request {
+    /// The regions of interest that are set.
+    pub fn region_list(&self) -> Vec<Rect> {
+        self.regions.iter().flatten().copied().collect()
+    }
 }
 
 /// A coarse occupancy grid: per cell, the count of pixels over a threshold.
@@ -61,7 +72,7 @@ pub struct Measurement {
 /// The engine side of tracking: GPU ([`super::perception::GpuPerception`])
 /// or the CPU twins ([`super::perception::CpuPerception`]).
 pub trait Perception {
-    /// Loads a frame (upload and skin mask).
+    /// Loads a frame (on the GPU: its upload).
     fn load(&mut self, frame: &Frame) -> Result<(), HostError>;
     /// Faces in the loaded frame, optionally only inside `roi`.
     fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
@@ -70,8 +81,8 @@ pub trait Perception {
     /// Back-projects the loaded frame and runs the request.
     fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError>;
     /// The frame that will be loaded next, if known: a GPU perception
-    /// uploads it and starts its skin mask while this frame's results are on
-    /// their way back (two frames in flight). By default nothing.
+    /// uploads it once this frame's results are back, while the host tracks
+    /// this frame (two frames in flight). By default nothing.
     fn prefetch(&mut self, _next: &Frame) -> Result<(), HostError> {
         Ok(())
     }
@@ -94,6 +105,11 @@ pub struct TrackerConfig {
     pub min_mass_ratio: f64,
     /// Seconds between frames when the source gives no usable timestamps.
     pub default_dt: f64,
+    /// While the head and both hands are `tracked`, the engine looks only
+    /// around them: each part's search window grown on every side by this
+    /// many face widths (heights, vertically); acquisition, merges,
+    /// occlusions and losses get the whole frame. 0: always the whole frame.
+    pub roi_margin: f64,
 }
 
 impl Default for TrackerConfig {
@@ -107,6 +123,7 @@ impl Default for TrackerConfig {
             min_hand_area: 0.12,
             min_mass_ratio: 0.3,
             default_dt: 1.0 / 30.0,
+            roi_margin: 1.0,
         }
     }
 }
@@ -502,13 +519,21 @@ impl Tracker {
 
         // 2. Measure.
         let (fw, fh) = self.face.unwrap_or((40.0, 48.0));
-        let request = Request {
+        let mut request = Request {
             head: self.head.as_ref().map(|h| centred(h.kf.position(), fw, fh)),
             hands: [0, 1].map(|i| {
                 self.hands[i].as_ref().map(|t| centred(t.kf.position(), t.w.clamp(0.4 * fw, 2.0 * fw), t.h.clamp(0.4 * fh, 2.0 * fh)))
             }),
             face_mask: self.face_mask(),
+            regions: [None; 3],
         };
+        let all_tracked = self.head.as_ref().is_some_and(|h| h.state == PartState::Tracked)
+            && self.hands.iter().all(|t| t.as_ref().is_some_and(|t| t.state == PartState::Tracked && matches!(t.hold, Hold::None)));
+        if self.config.roi_margin > 0.0 && all_tracked {
+            let (mx, my) = ((self.config.roi_margin * fw).round() as i32, (self.config.roi_margin * fh).round() as i32);
+            let grown = |w: Window| Window::new(w.x - mx, w.y - my, w.width + 2 * mx, w.height + 2 * my);
+            request.regions = [request.head.map(grown), request.hands[0].map(grown), request.hands[1].map(grown)];
+        }
         let m = p.measure(&request, &self.config.criteria)?;
         // The grid's skin blobs, once for the frame: merges, parting, acquisition.
         let grid_blobs = blobs(&m.grid, (m.grid.cell * m.grid.cell / 4).max(1));
