@@ -436,6 +436,17 @@ fn the_bit_mask_path_is_the_byte_mask_path() {
     assert!(err.to_string().contains("multiple of 4"), "{err}");
 }
 
+/// A frame holding `rgb` and a projector with the model of the whole frame.
+fn frame_and_projector(gpu: &Gpu, rgb: &[u8], w: u32, h: u32) -> (GpuFrame, BackProjector, HsModel) {
+    let hist = HistParams::default();
+    let frame = GpuFrame::new(gpu, w, h).unwrap();
+    frame.upload(gpu, rgb).unwrap();
+    let mut proj = BackProjector::new(gpu, hist).unwrap();
+    let model = HsModel::from_counts(hist, bp::histogram(rgb, w, h, Window::new(0, 0, w as i32, h as i32), None, &hist).unwrap()).unwrap();
+    proj.set_model(gpu, model.clone()).unwrap();
+    (frame, proj, model)
+}
+
 /// The back-projection with the skin test in the pass equals, image and
 /// grid, the CPU twins composed (skin colour box without morphology, then
 /// the back-projection under it, then the grid of a face-cleared copy), and
@@ -451,12 +462,7 @@ fn skin_grid_pass_matches_skin_then_bits_grid() {
     let narrow = SkinParams { y: Range::new(60, 230), cr: Range::new(138, 165), ..SkinParams::default() };
     for &(w, h, params) in &[(64u32, 48u32, SkinParams::default()), (48, 7, SkinParams::default()), (80, 33, narrow), (16, 1, SkinParams::default())] {
         let rgb = random_rgb(&mut rng, (w * h) as usize);
-        let hist = HistParams::default();
-        let frame = GpuFrame::new(gpu, w, h).unwrap();
-        frame.upload(gpu, &rgb).unwrap();
-        let mut proj = BackProjector::new(gpu, hist).unwrap();
-        let model = HsModel::from_counts(hist, bp::histogram(&rgb, w, h, Window::new(0, 0, w as i32, h as i32), None, &hist).unwrap()).unwrap();
-        proj.set_model(gpu, model.clone()).unwrap();
+        let (frame, proj, model) = frame_and_projector(gpu, &rgb, w, h);
         let want = bp::back_project_skin(&rgb, w, h, &model, &params).unwrap();
         assert!(want.iter().any(|&p| p > 0), "{w}x{h}: something is back-projected");
         assert!(want.contains(&0), "{w}x{h}: something is not skin");
@@ -492,10 +498,7 @@ fn skin_grid_pass_matches_skin_then_bits_grid() {
     }
     // Refused with a reason: a width that is not a multiple of 16, an HSV box.
     let rgb = random_rgb(&mut rng, 40 * 2);
-    let frame = GpuFrame::new(gpu, 40, 2).unwrap();
-    frame.upload(gpu, &rgb).unwrap();
-    let mut proj = BackProjector::new(gpu, HistParams::default()).unwrap();
-    proj.set_model(gpu, HsModel::from_counts(HistParams::default(), bp::histogram(&rgb, 40, 2, Window::new(0, 0, 40, 2), None, &HistParams::default()).unwrap()).unwrap()).unwrap();
+    let (frame, proj, _) = frame_and_projector(gpu, &rgb, 40, 2);
     let out = BackProjection::new(gpu, 40, 2).unwrap();
     let grid = Cells::new(gpu, GridShape::new(40, 2, 4).unwrap(), 32).unwrap();
     let mut enc = gpu.device().create_command_encoder(&Default::default());
@@ -517,14 +520,9 @@ fn regions_of_interest_match_the_twin() {
     let gpu = &gpu;
     let skin = Skin::new(gpu).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(41);
-    let hist = HistParams::default();
     for &(w, h) in &[(80u32, 33u32), (112, 40), (68, 45), (62, 9)] {
         let rgb = random_rgb(&mut rng, (w * h) as usize);
-        let frame = GpuFrame::new(gpu, w, h).unwrap();
-        frame.upload(gpu, &rgb).unwrap();
-        let mut proj = BackProjector::new(gpu, hist).unwrap();
-        let model = HsModel::from_counts(hist, bp::histogram(&rgb, w, h, Window::new(0, 0, w as i32, h as i32), None, &hist).unwrap()).unwrap();
-        proj.set_model(gpu, model.clone()).unwrap();
+        let (frame, mut proj, model) = frame_and_projector(gpu, &rgb, w, h);
         let params = SkinParams::default().raw();
         let mask = SkinMask::new(gpu, w, h, &params).unwrap();
         skin.run(gpu, &frame, &mask).unwrap();
