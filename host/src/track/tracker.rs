@@ -9,6 +9,8 @@
 //!    the hands on a copy with the face box cleared, so that a hand at the
 //!    ear cannot melt into the head (the paper's "Speak louder" failure);
 //!    it also returns a coarse occupancy grid of that copy for acquisition;
+//!    while all three parts are tracked, it looks only in regions of
+//!    interest around them (`TrackerConfig::roi_margin`);
 //! 3. merges are decided here: a hand whose visible mass collapses next to
 //!    the face is `occluded` and coasts (its velocity decays: a hand that
 //!    stops at the ear stays there); two hands on one blob are `occluded`
