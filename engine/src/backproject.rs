@@ -871,7 +871,6 @@ impl BackProjector {
             }
             MaskSource::Skin(_) => {}
         }
-        let (gx, mut gy) = dispatch_2d(words);
         let mut p = Params {
             pixels: w * h,
             width: w,
@@ -879,7 +878,6 @@ impl BackProjector {
             vmin: u32::from(self.params.vmin),
             vmax: u32::from(self.params.vmax),
             use_mask: 1,
-            groups_x: gx,
             ..Params::default()
         };
         if let Some(GridCount { cells, excluded }) = grid {
@@ -888,14 +886,17 @@ impl BackProjector {
             let e = excluded.map_or(Window::default(), |e| e.clip(w, h));
             p.excluded = [e.x as u32, e.y as u32, (e.x + e.width) as u32, (e.y + e.height) as u32];
         }
+        // The mask paths visit every segment; the skin test only the spans.
         let segments = self.put_regions(&mut p, w, h);
-        if let MaskSource::Skin(_) = mask {
-            (p.groups_x, gy) = dispatch_2d(segments);
-        }
-        if let MaskSource::Skin(skin) = mask {
-            let u = crate::skin::Uniform::new(w, h, skin);
-            p.skin_box = [u.y_lo, u.y_span as i32, u.cr_lo, u.cr_span as i32, u.cb_lo, u.cb_span as i32];
-        }
+        let (gx, gy) = match mask {
+            MaskSource::Bits(_) => dispatch_2d(words),
+            MaskSource::Skin(skin) => {
+                let u = crate::skin::Uniform::new(w, h, skin);
+                p.skin_box = [u.y_lo, u.y_span as i32, u.cr_lo, u.cr_span as i32, u.cb_lo, u.cb_span as i32];
+                dispatch_2d(segments)
+            }
+        };
+        p.groups_x = gx;
         // Each path its own uniform (a write lands at the next submission,
         // so two paths in one encoder must not share one).
         let uniform = if matches!(mask, MaskSource::Skin(_)) { &self.skin_params } else { &self.bits_params };
@@ -924,7 +925,7 @@ impl BackProjector {
             encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("backproject bits"), timestamp_writes: None });
         pass.set_pipeline(pipeline);
         pass.set_bind_group(0, &bind, &[]);
-        pass.dispatch_workgroups(p.groups_x, gy, 1);
+        pass.dispatch_workgroups(gx, gy, 1);
         Ok(())
     }
 

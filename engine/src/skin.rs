@@ -585,12 +585,16 @@ impl Skin {
 
     /// Binds, records and submits one segmentation; does not wait.
     pub fn run(&self, gpu: &Gpu, frame: &GpuFrame, mask: &SkinMask) -> Result<(), GpuError> {
-        let binding = self.bind(gpu, frame, mask)?;
+        self.submit(gpu, &self.bind(gpu, frame, mask)?)
+    }
+
+    /// Records and submits one segmentation of a bound frame; does not wait.
+    pub fn submit(&self, gpu: &Gpu, binding: &SkinBinding) -> Result<(), GpuError> {
         gpu.scoped(|| {
             let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("skin") });
             {
                 let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
-                self.record(&mut pass, &binding);
+                self.record(&mut pass, binding);
             }
             gpu.queue().submit(Some(enc.finish()));
         })

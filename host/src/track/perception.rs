@@ -132,14 +132,12 @@ impl Perception for CpuPerception {
     }
 
     fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
-        let f = self.frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
-        let skin = self.skin.get_or_insert_with(|| skin::cpu::skin_mask(&f.rgb, f.width, f.height, &self.skin_params));
+        let (f, skin) = frame_and_skin(&self.frame, &mut self.skin, &self.skin_params)?;
         self.faces.find(f, skin, roi)
     }
 
     fn learn(&mut self, face: Rect) -> Result<(), HostError> {
-        let f = self.frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
-        let skin = self.skin.get_or_insert_with(|| skin::cpu::skin_mask(&f.rgb, f.width, f.height, &self.skin_params));
+        let (f, skin) = frame_and_skin(&self.frame, &mut self.skin, &self.skin_params)?;
         let counts = backproject::cpu::histogram(&f.rgb, f.width, f.height, face, Some(skin), &self.params)?;
         self.model = Some(HsModel::from_counts(self.params, counts)?);
         Ok(())
@@ -165,6 +163,12 @@ impl Perception for CpuPerception {
     }
 }
 
+/// The loaded frame and its skin mask with morphology, made on first use.
+fn frame_and_skin<'a>(frame: &'a Option<Frame>, skin: &'a mut Option<Vec<u8>>, params: &SkinParams) -> Result<(&'a Frame, &'a [u8]), HostError> {
+    let f = frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
+    Ok((f, skin.get_or_insert_with(|| skin::cpu::skin_mask(&f.rgb, f.width, f.height, params))))
+}
+
 /// A frame's skin mask on the GPU and its binding to the frame.
 #[derive(Debug)]
 struct SlotMask {
@@ -181,15 +185,7 @@ impl SlotMask {
 
     /// Records and submits the segmentation (does not wait).
     fn submit(&self, gpu: &Gpu, skin: &Skin) -> Result<(), HostError> {
-        gpu.scoped(|| {
-            let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("track skin") });
-            {
-                let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
-                skin.record(&mut pass, &self.binding);
-            }
-            gpu.queue().submit(Some(enc.finish()));
-        })?;
-        Ok(())
+        Ok(skin.submit(gpu, &self.binding)?)
     }
 }
 
