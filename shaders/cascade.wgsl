@@ -50,7 +50,7 @@ struct Params {
     gr: u32,
     list_base: u32,
     tile_cap: u32,
-    // tile_pack / tile_prepare: tiles in all, the first tile of this
+    // tile_pack: tiles in all, the first tile of this
     // dispatch, integral tables a tile holds (the sum[, the tilted sum]).
     n_tiles: u32,
     tile_base: u32,
@@ -748,19 +748,6 @@ fn tile_scan(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         }
         visited = !(visited & (f == 1u));
     }
-}
-
-// Indirect arguments of every tile for the next phase: slot args_slot + t
-// from counter count_in + t.
-@compute @workgroup_size(64)
-fn tile_prepare(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let t = gid.x;
-    if t >= params.n_tiles { return; }
-    let n = min(atomicLoad(&tile_counts.n[params.count_in + t]), tile_table[t].cap);
-    let a = (params.args_slot + t) * 3u;
-    args[a] = (n + WG - 1u) / WG;
-    args[a + 1u] = 1u;
-    args[a + 2u] = 1u;
 }
 
 // Survivor li of this tile's list, and whether there is one.

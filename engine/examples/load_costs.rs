@@ -4,7 +4,8 @@
 //! choice of buffers on CPU adapters (on llvmpipe a storage load is a
 //! per-lane loop, a uniform one a plain gather). Then what a branch costs:
 //! a heavy block that 7 of 8 batches of 8 lanes skip, or that 7 of 8 lanes
-//! of every batch skip, against every lane running it.
+//! of every batch skip, against every lane running it. Last, one grid as a
+//! direct and as an indirect dispatch, with the process's CPU time.
 //! `cargo run --release -p marionette-engine --example load_costs`
 //!
 //! Each load kernel runs 2^18 invocations doing 8 loads (or nothing); the
@@ -80,6 +81,14 @@ fn branch_batches(@builtin(global_invocation_id) g: vec3<u32>) {
     var v = g.x;
     if (g.x / 8u) % 8u == 0u { v = heavy(g.x); }
     out[g.x] = v;
+}
+
+// The indirect arguments of one small dispatch (16 workgroups).
+@group(0) @binding(5) var<storage, read_write> args_out: array<u32, 3>;
+
+@compute @workgroup_size(1)
+fn write_args() {
+    args_out = array<u32, 3>(16u, 1u, 1u);
 }
 
 @compute @workgroup_size(64)
@@ -201,5 +210,94 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
         }
     }
+    dispatch_kinds(&gpu, &module, &out)?;
     Ok(())
+}
+
+/// The same grid of `branch_all` as direct and as indirect dispatches:
+/// one dispatch of the whole grid, then 256 dispatches of 16 workgroups
+/// each (as the cascade's tiled passes make), and those with their
+/// arguments written by a pass just before each (as the cascade's
+/// `prepare` passes did). Wall time and the process's CPU time (all
+/// threads), medians of 9.
+fn dispatch_kinds(gpu: &Gpu, module: &wgpu::ShaderModule, out: &wgpu::Buffer) -> Result<(), Box<dyn std::error::Error>> {
+    let dev = gpu.device();
+    let pipeline = gpu.compute_pipeline("branch_all", module, "branch_all")?;
+    let writer = gpu.compute_pipeline("write_args", module, "write_args")?;
+    let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[wgpu::BindGroupEntry { binding: 0, resource: out.as_entire_binding() }],
+    });
+    let groups = INVOCATIONS / 64;
+    let args = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: None,
+        contents: bytemuck::cast_slice(&[groups, 1, 1, 16, 1, 1]),
+        usage: wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::STORAGE,
+    });
+    let small = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 12,
+        usage: wgpu::BufferUsages::INDIRECT | wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
+    let write_bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &writer.get_bind_group_layout(0),
+        entries: &[wgpu::BindGroupEntry { binding: 5, resource: small.as_entire_binding() }],
+    });
+    let cases = [
+        ("direct", 1, false, false),
+        ("indirect", 1, true, false),
+        ("direct", 256, false, false),
+        ("indirect", 256, true, false),
+        ("indirect", 256, true, true),
+    ];
+    for (what, n, indirect, written) in cases {
+        let mut times = Vec::new();
+        for _ in 0..9 {
+            let (t, c) = (std::time::Instant::now(), cpu_ms());
+            let mut enc = dev.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                for _ in 0..n {
+                    if written {
+                        pass.set_pipeline(&writer);
+                        pass.set_bind_group(0, &write_bind, &[]);
+                        pass.dispatch_workgroups(1, 1, 1);
+                    }
+                    pass.set_pipeline(&pipeline);
+                    pass.set_bind_group(0, &bind, &[]);
+                    match (indirect, written, n) {
+                        (true, true, _) => pass.dispatch_workgroups_indirect(&small, 0),
+                        (true, false, 1) => pass.dispatch_workgroups_indirect(&args, 0),
+                        (true, false, _) => pass.dispatch_workgroups_indirect(&args, 12),
+                        (false, _, 1) => pass.dispatch_workgroups(groups, 1, 1),
+                        (false, _, _) => pass.dispatch_workgroups(16, 1, 1),
+                    }
+                }
+            }
+            gpu.queue().submit(Some(enc.finish()));
+            gpu.wait()?;
+            times.push((t.elapsed().as_secs_f64() * 1e3, c.map(|c0| cpu_ms().unwrap_or(c0) - c0)));
+        }
+        times.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (ms, cpu) = times[times.len() / 2];
+        let cpu = cpu.map_or_else(|| "CPU time n/a".to_owned(), |c| format!("CPU {c:7.3} ms"));
+        let size = if n == 1 { format!("1 {what} dispatch of {groups} workgroups") } else { format!("{n} {what} dispatches of 16") };
+        let args = if written { ", arguments written by a pass before each" } else { "" };
+        println!("{what:14} {ms:8.3} ms  {cpu}: {size}{args}");
+    }
+    Ok(())
+}
+
+/// The CPU time of all this process's threads so far, in ms (Linux:
+/// /proc/self/task/*/schedstat), or None.
+fn cpu_ms() -> Option<f64> {
+    let mut ns = 0u64;
+    for task in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+        let stat = std::fs::read_to_string(task.path().join("schedstat")).ok()?;
+        ns += stat.split_whitespace().next()?.parse::<u64>().ok()?;
+    }
+    Some(ns as f64 / 1e6)
 }

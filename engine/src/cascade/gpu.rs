@@ -861,7 +861,7 @@ impl GpuCascade {
                 run(format!("tile pack: {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
                 run(
                     format!("tile first: variance + stage 0 on {} windows", plan.total_windows),
-                    &|pass| tp.record_first(pass, pipes, None),
+                    &|pass| tp.record_first(pass, pipes),
                     &mut out,
                 )?;
                 run(format!("tile scan: {} rows", plan.total_rows), &|pass| tp.record_scan(pass, pipes), &mut out)?;
@@ -869,7 +869,9 @@ impl GpuCascade {
                     let groups = &phase.groups;
                     let from = groups.first().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.0);
                     let to = groups.last().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.1);
-                    run(format!("tile phase {p}: stages {from}..{to}"), &|pass| tp.record_phase(pass, pipes, p), &mut out)?;
+                    let new_encoder = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+                    let counts = tp.read_counts(gpu, new_encoder, p as u32 * tp.n_tiles)?;
+                    run(format!("tile phase {p}: stages {from}..{to}"), &|pass| tp.record_phase(pass, pipes, p, &counts), &mut out)?;
                 }
                 let bytes = gpu.read_buffer(&tp.tile_counts, 0, u64::from(tp.n_tiles) * 4 * (pipes.phases.len() as u64 + 1))?;
                 let per: &[u32] = bytemuck::cast_slice(&bytes);
@@ -920,10 +922,10 @@ impl GpuCascade {
             Some(GatePipes::Tiles(g)) => (None, Some(g)),
             None => (None, None),
         };
-        {
-            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade"), timestamp_writes: None });
-            match (plan.storage.as_ref(), self.storage.as_ref(), plan.tiled.as_ref(), self.tiled.as_ref()) {
-                (Some(sp), Some(pipes), _, _) => {
+        let enc = match (plan.storage.as_ref(), self.storage.as_ref(), plan.tiled.as_ref(), self.tiled.as_ref()) {
+            (Some(sp), Some(pipes), _, _) => {
+                {
+                    let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade"), timestamp_writes: None });
                     match (storage_gate, sp.first_skin_bg.as_ref()) {
                         (Some(g), Some(bg)) => record_first(&mut pass, g, bg, plan),
                         _ => record_first(&mut pass, &pipes.first, &sp.first_bg, plan),
@@ -933,10 +935,11 @@ impl GpuCascade {
                         record_group(&mut pass, pipes, sp, plan, g);
                     }
                 }
-                (_, _, Some(tp), Some(pipes)) => tp.record(&mut pass, pipes, tiles_gate),
-                _ => return Err(GpuError::Input { kernel: "cascade", reason: "no passes for this plan".into() }.into()),
+                enc
             }
-        }
+            (_, _, Some(tp), Some(pipes)) => tp.run(gpu, pipes, tiles_gate, enc)?,
+            _ => return Err(GpuError::Input { kernel: "cascade", reason: "no passes for this plan".into() }.into()),
+        };
         gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
         let counts_bytes = gpu.read_buffer(&plan.counts, 0, 64)?;
         let counts: &[u32] = bytemuck::cast_slice(&counts_bytes);

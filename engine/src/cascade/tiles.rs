@@ -19,10 +19,16 @@
 //! from the storage buffer. The arithmetic is the storage path's, so the
 //! candidates are identical (tested against the CPU twin).
 //!
+//! The passes over survivor lists are direct dispatches sized by each
+//! tile's count, read back before each pass ([`TiledPlan::run`]): on
+//! llvmpipe a small indirect dispatch costs about twice a direct one, most
+//! of it waiting (`examples/load_costs.rs`).
+//!
 //! The cost is one dispatch per tile and pass (about 20-40 us each on
-//! llvmpipe) and a copy of every layer; on a real GPU the storage path's
-//! cached reads are cheap, so [`IntegralSpace::for_adapter`] picks tiles on
-//! CPU adapters only.
+//! llvmpipe), a submission and a read-back of one counter per tile before
+//! each list pass, and a copy of every layer; on a real GPU the storage
+//! path's cached reads are cheap, so [`IntegralSpace::for_adapter`] picks
+//! tiles on CPU adapters only.
 
 use std::num::NonZeroU64;
 
@@ -341,7 +347,6 @@ pub(super) struct TiledPipes {
     pub pack: wgpu::ComputePipeline,
     pub first: wgpu::ComputePipeline,
     pub scan: wgpu::ComputePipeline,
-    pub prepare: wgpu::ComputePipeline,
     pub phases: Vec<TilePhase>,
 }
 
@@ -370,7 +375,6 @@ const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read)
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
 const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
-const PREPARE: &[(u32, Slot)] = &[(0, Uniform), (8, ReadWrite), (14, ReadWrite), (15, Read)];
 const PHASE: &[(u32, Slot)] =
     &[(0, Uniform), (2, Uniform), (5, Read), (6, ReadWrite), (7, ReadWrite), (14, ReadWrite), (10, Uniform), (12, Uniform)];
 
@@ -423,7 +427,6 @@ impl TiledPipes {
             pack: pipeline(gpu, module, "tile_pack", PACK)?,
             first: pipeline(gpu, module, "tile_first", FIRST)?,
             scan: pipeline(gpu, module, "tile_scan", SCAN)?,
-            prepare: pipeline(gpu, module, "tile_prepare", PREPARE)?,
             phases: phases
                 .into_iter()
                 .zip(bound)
@@ -463,7 +466,10 @@ pub(super) struct TiledPlan {
     n_tables: u32,
     /// Survivor counters: (phases + 1) x tiles, then the gate's (tiles).
     pub tile_counts: wgpu::Buffer,
-    args: wgpu::Buffer,
+    /// Where one range of `n_tiles` counters is read back ([`Self::run`]).
+    count_staging: wgpu::Buffer,
+    /// Each tile's list capacity (its grid windows).
+    caps: Vec<u32>,
     /// (bind group, tiles) of each tile buffer's pack dispatch.
     pack_bgs: Vec<(wgpu::BindGroup, u32)>,
     /// Workgroups of each tile's first pass, and its bind groups.
@@ -472,19 +478,17 @@ pub(super) struct TiledPlan {
     /// The skin gate's bind groups, when gated.
     gated: Option<GatedBinds>,
     scan_bg: wgpu::BindGroup,
-    /// Per phase: the prepare bind group, then each tile's.
-    phase_bgs: Vec<(wgpu::BindGroup, Vec<wgpu::BindGroup>)>,
+    /// Per phase: each tile's bind group.
+    phase_bgs: Vec<Vec<wgpu::BindGroup>>,
     total_rows: u32,
     /// The list the last phase writes the candidates to.
     pub final_list: usize,
 }
 
-/// Each tile's gate pass, the prepare pass, and each tile's listed first
-/// pass.
+/// Each tile's gate pass and listed first pass.
 #[derive(Debug)]
 struct GatedBinds {
     gate: Vec<wgpu::BindGroup>,
-    prepare: wgpu::BindGroup,
     listed: Vec<wgpu::BindGroup>,
 }
 
@@ -571,10 +575,10 @@ impl TiledPlan {
             usage: storage | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let args = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("cascade tile indirect"),
-            size: u64::from((n_phases + 1) * n_tiles).max(1) * 12,
-            usage: storage | wgpu::BufferUsages::INDIRECT,
+        let count_staging = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cascade tile counts read-back"),
+            size: u64::from(n_tiles).max(1) * 4,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
         // Every dispatch's Params in a slot of one uniform buffer.
@@ -602,22 +606,18 @@ impl TiledPlan {
         for t in inp.tiles {
             slots.push(for_tile(t, base));
         }
-        // The gate: each tile's pass, the prepare pass, each tile's listed
-        // pass.
+        // The gate: each tile's pass, then each tile's listed pass.
         let gate_base = (n_phases + 1) * n_tiles;
         let gate_slot0 = slots.len();
         for (i, t) in inp.tiles.iter().enumerate() {
             slots.push(for_tile(t, Params { count_out: gate_base + i as u32, ..base }));
         }
-        let gate_prep_slot = slots.len();
-        slots.push(Params { count_in: gate_base, args_slot: n_phases * n_tiles, ..base });
         let listed_slot0 = slots.len();
         for (i, t) in inp.tiles.iter().enumerate() {
             slots.push(for_tile(t, Params { count_in: gate_base + i as u32, ..base }));
         }
         let phase_slot0 = slots.len();
         for p in 0..n_phases {
-            slots.push(Params { count_in: p * n_tiles, args_slot: p * n_tiles, ..base });
             for (i, t) in inp.tiles.iter().enumerate() {
                 let i = i as u32;
                 slots.push(for_tile(
@@ -693,10 +693,6 @@ impl TiledPlan {
                         bg(&g.gate, &e)
                     })
                     .collect(),
-                prepare: bg(
-                    &pipes.prepare,
-                    &[pslot(gate_prep_slot), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)],
-                ),
                 listed: (0..inp.tiles.len()).map(|i| first_for(&g.listed, listed_slot0 + i, i, true)).collect(),
             });
             let scan_bg = bg(
@@ -706,8 +702,6 @@ impl TiledPlan {
             let mut phase_bgs = Vec::new();
             let mut s = phase_slot0;
             for (p, phase) in pipes.phases.iter().enumerate() {
-                let prep = bg(&pipes.prepare, &[pslot(s), entry(8, &args), entry(14, &tile_counts), entry(15, &tile_table)]);
-                s += 1;
                 let (src, dst) = (&inp.lists[p % 2], &inp.lists[(p + 1) % 2]);
                 let mut per_tile = Vec::with_capacity(inp.tiles.len());
                 for t in 0..n_tiles {
@@ -731,13 +725,14 @@ impl TiledPlan {
                     per_tile.push(bg(&phase.pipeline, &e));
                     s += 1;
                 }
-                phase_bgs.push((prep, per_tile));
+                phase_bgs.push(per_tile);
             }
             Ok(Self {
                 n_tiles,
                 n_tables,
                 tile_counts,
-                args,
+                count_staging,
+                caps: inp.tiles.iter().map(|t| t.gc * t.gr).collect(),
                 pack_bgs,
                 first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
                 first_bgs,
@@ -759,31 +754,33 @@ impl TiledPlan {
         }
     }
 
-    /// The first pass of every tile; with `gate` (and a plan made for it),
-    /// each tile's skin gate, then each tile's first pass on the windows
-    /// that passed.
-    pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&TileGate>) {
-        if let (Some(g), Some(b)) = (gate, self.gated.as_ref()) {
-            pass.set_pipeline(&g.gate);
-            for (bg, &groups) in b.gate.iter().zip(&self.first_groups) {
-                pass.set_bind_group(0, bg, &[]);
-                pass.dispatch_workgroups(groups, 1, 1);
-            }
-            pass.set_pipeline(&pipes.prepare);
-            pass.set_bind_group(0, &b.prepare, &[]);
-            pass.dispatch_workgroups(self.n_tiles.div_ceil(WG), 1, 1);
-            pass.set_pipeline(&g.listed);
-            let first_slot = pipes.phases.len() as u64 * u64::from(self.n_tiles);
-            for (t, bg) in b.listed.iter().enumerate() {
-                pass.set_bind_group(0, bg, &[]);
-                pass.dispatch_workgroups_indirect(&self.args, 12 * (first_slot + t as u64));
-            }
-            return;
-        }
+    /// The first pass of every tile.
+    pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
         pass.set_pipeline(&pipes.first);
         for (bg, &groups) in self.first_bgs.iter().zip(&self.first_groups) {
             pass.set_bind_group(0, bg, &[]);
             pass.dispatch_workgroups(groups, 1, 1);
+        }
+    }
+
+    /// The skin gate of every tile (a plan made for it): each tile's
+    /// passing windows to its gate list.
+    fn record_gate(&self, pass: &mut wgpu::ComputePass<'_>, gate: &TileGate, binds: &GatedBinds) {
+        pass.set_pipeline(&gate.gate);
+        for (bg, &groups) in binds.gate.iter().zip(&self.first_groups) {
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups(groups, 1, 1);
+        }
+    }
+
+    /// The first pass of every tile on its gate list, `counts[t]` windows.
+    fn record_listed(&self, pass: &mut wgpu::ComputePass<'_>, gate: &TileGate, binds: &GatedBinds, counts: &[u32]) {
+        pass.set_pipeline(&gate.listed);
+        for (bg, &n) in binds.listed.iter().zip(counts) {
+            if n > 0 {
+                pass.set_bind_group(0, bg, &[]);
+                pass.dispatch_workgroups(n.div_ceil(WG), 1, 1);
+            }
         }
     }
 
@@ -795,26 +792,80 @@ impl TiledPlan {
         pass.dispatch_workgroups(x, y, 1);
     }
 
-    /// Phase `p` of every tile on its survivors.
-    pub fn record_phase(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, p: usize) {
-        let (Some((prep, per_tile)), Some(phase)) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
-        pass.set_pipeline(&pipes.prepare);
-        pass.set_bind_group(0, prep, &[]);
-        pass.dispatch_workgroups(self.n_tiles.div_ceil(WG), 1, 1);
+    /// Phase `p` of every tile on its survivors, `counts[t]` of tile t (as
+    /// [`Self::read_counts`] gives them); tiles without any are skipped.
+    pub fn record_phase(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, p: usize, counts: &[u32]) {
+        let (Some(per_tile), Some(phase)) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
         pass.set_pipeline(&phase.pipeline);
-        for (t, bg) in per_tile.iter().enumerate() {
-            pass.set_bind_group(0, bg, &[]);
-            pass.dispatch_workgroups_indirect(&self.args, 12 * (p as u64 * u64::from(self.n_tiles) + t as u64));
+        for (bg, &n) in per_tile.iter().zip(counts) {
+            if n > 0 {
+                pass.set_bind_group(0, bg, &[]);
+                pass.dispatch_workgroups(n.div_ceil(WG), 1, 1);
+            }
         }
     }
 
-    /// Every tiled pass of a frame.
-    pub fn record(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, gate: Option<&TileGate>) {
-        self.record_pack(pass, pipes);
-        self.record_first(pass, pipes, gate);
-        self.record_scan(pass, pipes);
-        for p in 0..pipes.phases.len() {
-            self.record_phase(pass, pipes, p);
+    /// Copies counters `first .. first + n_tiles` (phase p's input counts
+    /// start at `p * n_tiles`) into the read-back buffer at the end of
+    /// `enc`, submits it and returns each tile's count, at most its
+    /// capacity.
+    pub fn read_counts(&self, gpu: &Gpu, mut enc: wgpu::CommandEncoder, first: u32) -> Result<Vec<u32>, GpuError> {
+        let size = u64::from(self.n_tiles) * 4;
+        enc.copy_buffer_to_buffer(&self.tile_counts, u64::from(first) * 4, &self.count_staging, 0, size);
+        gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
+        let bytes = crate::context::map_read(gpu, &self.count_staging, size)?;
+        Ok(bytemuck::cast_slice::<u8, u32>(&bytes).iter().zip(&self.caps).map(|(&n, &cap)| n.min(cap)).collect())
+    }
+
+    /// The gate list counters' first index.
+    fn gate_counters(&self) -> u32 {
+        (self.phase_bgs.len() as u32 + 1) * self.n_tiles
+    }
+
+    /// Every tiled pass of a frame after the work in `enc` (its tile
+    /// counters cleared), with the skin gate when `gate` is given and the
+    /// plan was made for it. Each pass over survivor lists is dispatched
+    /// directly, with each tile's count read back before it, and tiles
+    /// without survivors are skipped. With one indirect dispatch per tile
+    /// (arguments written by a pass on the GPU) the phases took as much CPU
+    /// time as wall time on llvmpipe's two threads, and the frame took 300
+    /// ms where it now takes 240 (640x480, default cascade). So this
+    /// submits once per list pass and reads `n_tiles` words back each time.
+    /// Returns the encoder with the last phase recorded, for the caller to
+    /// submit.
+    pub fn run(
+        &self,
+        gpu: &Gpu,
+        pipes: &TiledPipes,
+        gate: Option<&TileGate>,
+        mut enc: wgpu::CommandEncoder,
+    ) -> Result<wgpu::CommandEncoder, GpuError> {
+        let new_encoder = || gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cascade tiles") });
+        let gated = gate.zip(self.gated.as_ref());
+        {
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tiles"), timestamp_writes: None });
+            self.record_pack(&mut pass, pipes);
+            match gated {
+                Some((g, b)) => self.record_gate(&mut pass, g, b),
+                None => {
+                    self.record_first(&mut pass, pipes);
+                    self.record_scan(&mut pass, pipes);
+                }
+            }
         }
+        if let Some((g, b)) = gated {
+            let counts = self.read_counts(gpu, enc, self.gate_counters())?;
+            enc = new_encoder();
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tiles"), timestamp_writes: None });
+            self.record_listed(&mut pass, g, b, &counts);
+            self.record_scan(&mut pass, pipes);
+        }
+        for p in 0..pipes.phases.len() {
+            let counts = self.read_counts(gpu, enc, p as u32 * self.n_tiles)?;
+            enc = new_encoder();
+            let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tiles"), timestamp_writes: None });
+            self.record_phase(&mut pass, pipes, p, &counts);
+        }
+        Ok(enc)
     }
 }
