@@ -177,22 +177,33 @@ fn resize(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     if (g >= params.level_words) {
         return;
     }
-    var l = 0u;
-    while (l + 1u < params.n_levels && g >= table[l].img_word_end) {
-        l++;
+    // The first level whose words end after g (binary search: the levels'
+    // words are in order).
+    var lo = 0u;
+    var hi = params.n_levels - 1u;
+    while lo < hi {
+        let mid = (lo + hi) / 2u;
+        let after = g >= table[mid].img_word_end;
+        lo = select(lo, mid + 1u, after);
+        hi = select(mid, hi, after);
     }
-    let lv = table[l];
+    let lv = table[lo];
     let n = lv.width * lv.height;
     var word = 0u;
+    // Pixel p's column and row: one division a word, then steps (llvmpipe
+    // splits a vector integer division into a division per lane).
+    let p0 = (g - lv.img_word) * 4u;
+    var y = p0 / lv.width;
+    var x = p0 - y * lv.width;
     for (var k = 0u; k < 4u; k++) {
-        let p = (g - lv.img_word) * 4u + k;
-        if (p < n) {
-            let x = p % lv.width;
-            let y = p / lv.width;
+        if (p0 + k < n) {
             let xt = xtap(lv.tap_off + x);
             let yt = ytap(lv.ytap_off + y);
             word |= resize_pixel(xt, yt) << (8u * k);
         }
+        let wrap = x + 1u == lv.width;
+        x = select(x + 1u, 0u, wrap);
+        y = select(y, y + 1u, wrap);
     }
     levels[g] = word;
 }
