@@ -113,6 +113,10 @@ pub struct Ring {
 type Builder = fn(&Gpu, &mut Ring) -> anyhow::Result<Box<dyn Stage>>;
 
 /// The registry: (name, what it measures, builder).
+/// `--stages haar`: how many times the per-kernel profile runs the
+/// detection's passes (each step gives its median).
+const HAAR_PROFILE_REPEATS: usize = 7;
+
 pub const STAGES: &[(&str, &str, Builder)] = &[
     ("skin", "YCrCb box + 3x3 open/close -> 0/255 mask (publishes skin.mask)", skin_stage),
     ("skin-box", "YCrCb box only, no morphology (the --raw mask)", skin_box_stage),
@@ -480,9 +484,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// candidates and grouping on the host, and the next frame's upload waits
 /// for it. So each frame is timed from upload to grouped faces (median over
 /// `--frames` after `--warmup`), with the default cascade and OpenCV's
-/// parameters (scaleFactor 1.1, minNeighbors 3, minSize 24). One extra frame
-/// runs every kernel alone (`GpuCascade::profile_rgb`) to say where the time
-/// goes; the CPU twin is timed on the same frames for reference.
+/// parameters (scaleFactor 1.1, minNeighbors 3, minSize 24). Then every
+/// kernel runs alone (`GpuCascade::profile_rgb`, the sequence
+/// [`HAAR_PROFILE_REPEATS`] times, medians) to say where the time goes; the
+/// CPU twin is timed on the same frames for reference.
 mod haar {
     use std::time::Instant;
 
@@ -641,7 +646,7 @@ mod haar {
             };
             let skin_gate = gated(&c, &mut gc)?;
             let skin_and_floor = gated(&fc, &mut fgc)?;
-            let prof = gc.profile_rgb(&gpu, &rgb, w, h, &params)?;
+            let prof = gc.profile_rgb(&gpu, &rgb, w, h, &params, super::HAAR_PROFILE_REPEATS)?;
             results.push(HaarResult {
                 width: w,
                 height: h,
@@ -694,7 +699,7 @@ mod haar {
                     cascade::FAST_MIN_SKIN
                 );
             }
-            println!("  each kernel alone (ms, wall clock):");
+            println!("  each kernel alone (ms, wall clock, median of {} runs):", super::HAAR_PROFILE_REPEATS);
             for (step, ms) in &res.profile {
                 println!("    {ms:>9.2}  {step}");
             }

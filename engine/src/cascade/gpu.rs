@@ -797,9 +797,10 @@ impl GpuCascade {
     /// Where the time of [`GpuCascade::detect_raw_rgb`] goes: the frame
     /// upload, each pyramid kernel, and each cascade pass, each in a
     /// submission of its own followed by a wait, as `(what, milliseconds of
-    /// wall time)`; the last entry is the survivor count after each pass. On
-    /// a software adapter (lavapipe) wall time is the kernels' time; on a
-    /// real GPU it includes a submission's latency.
+    /// wall time)`: the whole sequence runs `repeats` times (at least once)
+    /// and each step gives its median. The survivor counts after each pass
+    /// are the last run's. On a software adapter (lavapipe) wall time is the
+    /// kernels' time; on a real GPU it includes a submission's latency.
     pub fn profile_rgb(
         &mut self,
         gpu: &Gpu,
@@ -807,22 +808,43 @@ impl GpuCascade {
         width: u32,
         height: u32,
         params: &DetectParams,
+        repeats: usize,
     ) -> Result<Profile, CascadeError> {
         let levels = scale_levels(&self.cascade, width, height, params)?;
-        let mut out = Profile::default();
         if levels.is_empty() {
-            return Ok(out);
+            return Ok(Profile::default());
         }
         let frame = GpuFrame::new(gpu, width, height)?;
+        let mut runs = Vec::with_capacity(repeats.max(1));
+        for _ in 0..repeats.max(1) {
+            runs.push(self.profile_once(gpu, &frame, rgb, &levels)?);
+        }
+        let Some(last) = runs.pop() else { return Ok(Profile::default()) };
+        let steps = last
+            .steps
+            .iter()
+            .enumerate()
+            .map(|(i, (name, ms))| {
+                let mut all: Vec<f64> = runs.iter().filter_map(|r| r.steps.get(i).map(|s| s.1)).chain([*ms]).collect();
+                all.sort_by(f64::total_cmp);
+                (name.clone(), all[all.len() / 2])
+            })
+            .collect();
+        Ok(Profile { steps, survivors: last.survivors })
+    }
+
+    /// One run of [`GpuCascade::profile_rgb`]'s sequence.
+    fn profile_once(&mut self, gpu: &Gpu, frame: &GpuFrame, rgb: &[u8], levels: &[ScaleLevel]) -> Result<Profile, CascadeError> {
+        let mut out = Profile::default();
         gpu.wait()?;
         let t = std::time::Instant::now();
         frame.upload(gpu, rgb)?;
         gpu.queue().submit(None);
         gpu.wait()?;
         out.steps.push(("upload".to_owned(), t.elapsed().as_secs_f64() * 1e3));
-        self.ensure_pyramid(gpu, &frame, &levels)?;
+        self.ensure_pyramid(gpu, frame, levels)?;
         let pyr = self.pyramid.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no pyramid".into() })?;
-        for (name, ms) in pyr.profile(gpu, &frame)? {
+        for (name, ms) in pyr.profile(gpu, frame)? {
             out.steps.push((name.to_owned(), ms));
         }
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() })?;
