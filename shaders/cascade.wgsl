@@ -441,10 +441,11 @@ fn variance_norm(l: Layer, base: i32, stride: i32) -> f32 {
     let a = mul_wide(u32(nw * nh), sq);
     let sa = u32(abs(s));
     let b = mul_wide(sa, sa);
-    if le64u(a, b) { return 0.0; }
+    // Straight-line (llvmpipe runs both sides of a branch, and a return
+    // splits the lane mask): a flat window gets 0, its rsqrt runs on 1.
     let n = sub64(a, b);
-    if le64u(n, vec2<u32>(cw(H_FLAT_LO), cw(H_FLAT_HI))) { return 0.0; }
-    return rsqrt_rn(n);
+    let flat = le64u(a, b) | le64u(n, vec2<u32>(cw(H_FLAT_LO), cw(H_FLAT_HI)));
+    return select(rsqrt_rn(select(n, vec2<u32>(1u, 0u), flat)), 0.0, flat);
 }
 
 
@@ -527,15 +528,10 @@ fn first_skin(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
 // Grid window i (at `base` in its integral tables): its flag.
 fn judge_first(i: u32, l: Layer, base: i32, stride: i32) {
     let vnf = variance_norm(l, base, stride);
-    if vnf == 0.0 {
-        flags[i] = 0u;
-        return;
-    }
-    if !first_stage_passes(l, base, stride, vnf) {
-        flags[i] = 1u;
-    } else {
-        flags[i] = bitcast<u32>(vnf);
-    }
+    // One store of the three outcomes (stage 0 runs on flat windows too:
+    // under a mask it would cost the same).
+    let passed = first_stage_passes(l, base, stride, vnf);
+    flags[i] = select(select(1u, bitcast<u32>(vnf), passed), 0u, vnf == 0.0);
 }
 
 struct Survivors {
