@@ -246,25 +246,31 @@ pub fn tiled_source(
     let (mut out, baked) = baked_stage_fns(cascade, BAKED_STUMPS);
     let mut bound = vec![Vec::new(); phases.len()];
     for (p, phase) in phases.iter().enumerate() {
-        let _ = writeln!(out, "fn eval_phase_{p}(l: Layer, base: i32, vnf: f32) -> bool {{");
+        let _ = writeln!(out, "fn eval_phase_{p}(l: Layer, base: i32, vnf: f32) -> bool {{\n    var alive = true;");
         for &g in phase {
             let (from, to) = groups.get(g).copied().ok_or_else(|| GpuError::Shader {
                 label: "cascade".into(),
                 message: format!("phase {p} names stage group {g} of {}", groups.len()),
             })?;
             if to as usize <= baked {
+                // Straight-line: llvmpipe runs a baked stage for every lane
+                // anyway, so a failed lane is masked by `alive`, not by a
+                // return.
                 for si in from..to {
-                    let _ = writeln!(out, "    if !baked_stage_{si}(l, base, i32(TILE), vnf) {{ return false; }}");
+                    let _ = writeln!(out, "    alive = alive & baked_stage_{si}(l, base, i32(TILE), vnf);");
                 }
             } else {
+                // A stage loop runs while any lane is in it: failed lanes
+                // leave before it.
                 let j = bound[p].len();
                 bound[p].push(g);
-                let _ = writeln!(out, "    if eval_stages_{j}(l, base, i32(TILE), vnf, {from}u, {to}u) != {to}u {{ return false; }}");
+                let _ = writeln!(out, "    if !alive {{ return false; }}");
+                let _ = writeln!(out, "    alive = eval_stages_{j}(l, base, i32(TILE), vnf, {from}u, {to}u) == {to}u;");
             }
         }
         let _ = writeln!(
             out,
-            "    return true;\n}}\n\n@compute @workgroup_size(64)\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n"
+            "    return alive;\n}}\n\n@compute @workgroup_size(64)\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n"
         );
     }
     let mut copies = String::new();
