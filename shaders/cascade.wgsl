@@ -114,7 +114,8 @@ const H_FEATS: u32 = 12u;
 const H_SUBSETS: u32 = 13u;
 const H_STAGE_BASE: u32 = 14u; // the first stage these words hold
 const H_STUMPS: u32 = 15u;     // COMPACT: the stump records, COMPACT_WORDS a tree
-const COMPACT_WORDS: u32 = 11u; // gpu.rs COMPACT_WORDS
+const H_WEIGHTS: u32 = 9u;     // COMPACT: the rect weights a record indexes (4 words)
+const COMPACT_WORDS: u32 = 6u; // gpu.rs COMPACT_WORDS
 
 const WG: u32 = 64u;
 
@@ -293,6 +294,24 @@ fn any_sum(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32, til
         + ii_sum_or_tilt(l, tilted, p3);
 }
 
+// The fixed-point value (2^-40, gpu.rs `to_fixed`) of a leaf given as its
+// f32 bits: m * 2^(e - 150) is m * 2^(e - 110) in fixed point, a shift,
+// exact because gpu.rs `compact_stumps` takes only cascades whose every
+// leaf is exact in fixed point (so a right shift drops only zeros and the
+// value stays under 2^63).
+fn leaf_fixed(b: u32) -> vec2<u32> {
+    let e = i32((b >> 23u) & 0xffu);
+    let m = select((b & 0x7fffffu) | 0x800000u, 0u, e == 0);
+    let k = e - 110;
+    let down = u32(clamp(-k, 0, 31));
+    let s = u32(clamp(k, 0, 63)) & 31u;
+    let small = vec2<u32>(m >> down, 0u);
+    let mid = vec2<u32>(m << s, select(m >> ((32u - s) & 31u), 0u, s == 0u));
+    let big = vec2<u32>(0u, m << s);
+    let v = select(select(mid, big, k >= 32), small, k < 0);
+    return select(v, sub64(vec2<u32>(0u, 0u), v), (b >> 31u) != 0u);
+}
+
 fn lbp_cell(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) -> i32 {
     return bitcast<i32>(rect_sum(l, base, stride, x, y, w, h));
 }
@@ -301,20 +320,23 @@ fn lbp_cell(l: Layer, base: i32, stride: i32, x: i32, y: i32, w: i32, h: i32) ->
 // Feature values and stage evaluation, reading the cascade's words with
 // cw(). engine/src/cascade/gpu.rs copies this block once for each of a
 // tiled phase's uniform buffers (cw -> cw_J, each function name -> name_J).
-// A compact rect (x | y << 7 | w << 14 | h << 21 | tilted << 28) times
-// its weight.
-fn compact_rect(l: Layer, base: i32, stride: i32, packed: u32, wt: f32) -> f32 {
+// A compact rect (x | y << 7 | w << 14 | h << 21 | tilted << 28 | weight
+// << 29, the weight an index into the header's table) times its weight.
+fn compact_rect(l: Layer, base: i32, stride: i32, packed: u32) -> f32 {
     let x = i32(packed & 0x7fu);
     let y = i32((packed >> 7u) & 0x7fu);
     let w = i32((packed >> 14u) & 0x7fu);
     let h = i32((packed >> 21u) & 0x7fu);
     var s: u32;
     if TILTED {
-        s = any_sum(l, base, stride, x, y, w, h, (packed >> 28u) != 0u);
+        s = any_sum(l, base, stride, x, y, w, h, ((packed >> 28u) & 1u) != 0u);
     } else {
         s = rect_sum(l, base, stride, x, y, w, h);
     }
-    return wt * f32(bitcast<i32>(s));
+    // Constant addresses: four loads, not a gather.
+    let k = packed >> 29u;
+    let wt = select(select(cw(H_WEIGHTS), cw(H_WEIGHTS + 1u), k == 1u), select(cw(H_WEIGHTS + 2u), cw(H_WEIGHTS + 3u), k == 3u), k >= 2u);
+    return bitcast<f32>(wt) * f32(bitcast<i32>(s));
 }
 
 // Rect r of Haar feature record f: its weight times its sum.
@@ -388,15 +410,17 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
         let ntrees = cw(st + 1u);
         var sum = vec2<u32>(0u, 0u);
         if COMPACT {
-            // gpu.rs `compact_stumps`: threshold, weights, rects, leaves.
+            // gpu.rs `compact_stumps`: threshold, three rects, the left and
+            // right leaves as f32; one gathered read each, and one for the
+            // leaf taken.
             let sp0 = cw(H_STUMPS);
             for (var t = first; t < first + ntrees; t++) {
                 let r = sp0 + t * COMPACT_WORDS;
-                var v = 0.0 + compact_rect(l, base, stride, cw(r + 4u), bitcast<f32>(cw(r + 1u)));
-                v = v + compact_rect(l, base, stride, cw(r + 5u), bitcast<f32>(cw(r + 2u)));
-                v = v + compact_rect(l, base, stride, cw(r + 6u), bitcast<f32>(cw(r + 3u)));
+                var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
+                v = v + compact_rect(l, base, stride, cw(r + 2u));
+                v = v + compact_rect(l, base, stride, cw(r + 3u));
                 let go_left = v * vnf < bitcast<f32>(cw(r));
-                sum = add64(sum, select(vec2<u32>(cw(r + 9u), cw(r + 10u)), vec2<u32>(cw(r + 7u), cw(r + 8u)), go_left));
+                sum = add64(sum, leaf_fixed(cw(r + select(5u, 4u, go_left))));
             }
         }
         for (var t = first; t < first + select(ntrees, 0u, COMPACT); t++) {

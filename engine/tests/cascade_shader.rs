@@ -127,3 +127,80 @@ fn tiles_cover_every_window_once() {
         }
     }
 }
+
+/// A compact record holds its leaves as f32 bits, which the shader turns
+/// into fixed point (`leaf_fixed`): on the GPU that gives `to_fixed` for
+/// every leaf of every compact opencv-data cascade, and of both signs.
+#[test]
+fn compact_leaves_in_the_shader_equal_their_fixed_point() {
+    use marionette_engine::wgpu;
+    use wgpu::util::DeviceExt;
+    let Some(gpu) = marionette_engine::testing::test_gpu() else { return };
+    let mut leaves: Vec<f32> = vec![0.0, -0.0, 1.0, -1.0, 0.5, -2.75, 3.0e-5, -3.0e-5, 1_000_000.0];
+    if let Ok(rd) = std::fs::read_dir("/usr/share/opencv4/haarcascades") {
+        for p in rd.map(|e| e.unwrap().path()) {
+            let c = Cascade::from_file(&p).unwrap();
+            if compact_stumps(&c) {
+                leaves.extend(&c.leaves);
+            }
+        }
+    } else {
+        assert!(std::env::var_os("CI").is_none(), "opencv-data must be installed under CI");
+    }
+    assert!(leaves.len() > 1000, "leaves: {}", leaves.len());
+    let src = shader_source(&Cascade::from_file(std::path::Path::new(
+        "/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml",
+    ))
+    .unwrap())
+    .unwrap();
+    let function = |name: &str| {
+        let at = src.find(&format!("fn {name}(")).unwrap();
+        let end = at + src[at..].find("\n}\n").unwrap() + 3;
+        src[at..end].to_owned()
+    };
+    let kernel = format!(
+        "{}\n{}\n@group(0) @binding(0) var<storage, read> leaves: array<u32>;\n\
+         @group(0) @binding(1) var<storage, read_write> fixed: array<vec2<u32>>;\n\
+         @compute @workgroup_size(64)\nfn main(@builtin(global_invocation_id) g: vec3<u32>) {{\n\
+         if g.x < arrayLength(&leaves) {{ fixed[g.x] = leaf_fixed(leaves[g.x]); }}\n}}\n",
+        function("sub64"),
+        function("leaf_fixed")
+    );
+    let module = gpu.shader("leaf_fixed test", &kernel).unwrap();
+    let pipeline = gpu.compute_pipeline("leaf_fixed test", &module, "main").unwrap();
+    let dev = gpu.device();
+    let bits: Vec<u32> = leaves.iter().map(|v| v.to_bits()).collect();
+    let input = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: None,
+        contents: bytemuck::cast_slice(&bits),
+        usage: wgpu::BufferUsages::STORAGE,
+    });
+    let size = bits.len() as u64 * 8;
+    let output = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    });
+    let bind = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: None,
+        layout: &pipeline.get_bind_group_layout(0),
+        entries: &[
+            wgpu::BindGroupEntry { binding: 0, resource: input.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: output.as_entire_binding() },
+        ],
+    });
+    let mut enc = dev.create_command_encoder(&Default::default());
+    {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        pass.set_pipeline(&pipeline);
+        pass.set_bind_group(0, &bind, &[]);
+        pass.dispatch_workgroups((bits.len() as u32).div_ceil(64), 1, 1);
+    }
+    gpu.queue().submit(Some(enc.finish()));
+    let got: Vec<u32> = bytemuck::pod_collect_to_vec(&gpu.read_buffer(&output, 0, size).unwrap());
+    for (v, w) in leaves.iter().zip(got.chunks_exact(2)) {
+        let f = u64::from(w[0]) | (u64::from(w[1]) << 32);
+        assert_eq!(f as i64, marionette_engine::cascade::to_fixed(*v), "leaf {v:e}");
+    }
+}

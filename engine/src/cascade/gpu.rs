@@ -118,22 +118,27 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
     }
     if compact_stumps(c) {
         // One record of COMPACT_WORDS a tree (see `compact_stumps`) in
-        // place of the tree, node, leaf and feature sections.
+        // place of the tree, node, leaf and feature sections, whose header
+        // words 9..13 hold the weight table instead.
+        let weights = compact_weights(c);
+        for (k, wt) in weights.iter().enumerate() {
+            w[9 + k] = wt.to_bits();
+        }
         w[15] = w.len() as u32;
         for t in trees {
             // A loaded cascade's indices are valid (the parser checks them).
             let Some(n) = c.nodes.get(t.first_node as usize) else { continue };
             let Some(f) = c.haar.get(n.feature as usize) else { continue };
-            let leaf = |idx: i32| c.leaf_fixed((t.first_leaf as i32 - idx) as usize);
+            let leaf = |idx: i32| c.leaves.get((t.first_leaf as i32 - idx) as usize).copied().unwrap_or(0.0);
             w.push(n.threshold.to_bits());
-            w.extend(f.weights.iter().map(|v| v.to_bits()));
-            for r in &f.rects {
+            for (r, wt) in f.rects.iter().zip(f.weights) {
                 let p = |v: i32| (v as u32) & 0x7f;
-                w.push(p(r[0]) | p(r[1]) << 7 | p(r[2]) << 14 | p(r[3]) << 21 | u32::from(f.tilted) << 28);
+                // A rect of weight 0 is empty (`compact_stumps`): any weight
+                // times its zero sum adds a zero.
+                let k = weights.iter().position(|x| x.to_bits() == wt.to_bits()).unwrap_or(0) as u32;
+                w.push(p(r[0]) | p(r[1]) << 7 | p(r[2]) << 14 | p(r[3]) << 21 | u32::from(f.tilted) << 28 | k << 29);
             }
-            for v in [leaf(n.left), leaf(n.right)] {
-                w.extend([v as u32, (v >> 32) as u32]);
-            }
+            w.extend([leaf(n.left).to_bits(), leaf(n.right).to_bits()]);
         }
         return w;
     }
@@ -193,19 +198,39 @@ pub fn shader_source(cascade: &Cascade) -> Result<String, GpuError> {
 }
 
 /// Words of one stump record of a compact cascade ([`compact_stumps`]).
-pub const COMPACT_WORDS: usize = 11;
+pub const COMPACT_WORDS: usize = 6;
 
 /// True when the stages of `c` go to the shader as compact stump records:
-/// a Haar cascade of stumps whose rect numbers all fit 7 bits. A record is
-/// the threshold, the three weights, the three rects (x | y << 7 | w << 14
-/// | h << 21 | tilted << 28) and the left and right leaves in fixed point:
-/// 11 words where the general sections take 26, and llvmpipe reads each
-/// word of the stage loop with an 8-lane gather.
+/// a Haar cascade of stumps whose rect numbers all fit 7 bits, with at most
+/// four distinct non-zero rect weights (every opencv-data cascade has
+/// -1, 2, 3 and at most 9), rects of weight 0 empty, and every leaf exact in
+/// fixed point ([`to_fixed`]) and under 2^23. A record is the threshold,
+/// the three rects (x | y << 7 | w << 14 | h << 21 | tilted << 28 | weight
+/// << 29, the weight an index into the header's table) and the left and
+/// right leaves as f32, which the shader turns into fixed point with a
+/// shift: 6 words where the general sections take 26, and llvmpipe reads
+/// each word of the stage loop with an 8-lane gather.
 pub fn compact_stumps(c: &Cascade) -> bool {
+    let exact = |v: f32| v.abs() < 8_388_608.0 && to_fixed(v) as f64 == f64::from(v) * f64::from(super::FIXED_SHIFT).exp2();
     c.kind == FeatureKind::Haar
         && c.is_stump_based()
         && c.nodes.iter().all(|n| n.left <= 0 && n.right <= 0)
         && c.haar.iter().all(|f| f.rects.iter().flatten().all(|&v| (0..128).contains(&v)))
+        && c.haar.iter().all(|f| f.rects.iter().zip(f.weights).all(|(r, wt)| wt != 0.0 || r[2] == 0 || r[3] == 0))
+        && compact_weights(c).len() <= 4
+        && c.leaves.iter().all(|&v| exact(v))
+}
+
+/// The distinct non-zero rect weights of `c`, in order of first use (a
+/// compact record indexes them).
+pub fn compact_weights(c: &Cascade) -> Vec<f32> {
+    let mut out: Vec<f32> = Vec::new();
+    for &wt in c.haar.iter().flat_map(|f| f.weights.iter()) {
+        if wt != 0.0 && !out.iter().any(|&x| x.to_bits() == wt.to_bits()) {
+            out.push(wt);
+        }
+    }
+    out
 }
 
 /// The `CASCADE SHAPE` constants of `cascade.wgsl` for `cascade`.
