@@ -100,6 +100,17 @@ pub fn tiles_fit(c: &Cascade) -> bool {
 /// Stage groups after stage 0 that run as phases of their own.
 const SINGLE_PHASES: usize = 3;
 
+/// Invocations a workgroup of tiled phase `p` (of `n_phases`): 64, but 16
+/// for the last phase, which holds a few survivors a tile (21 on average
+/// for the default cascade at 640x480): llvmpipe runs a workgroup on one
+/// thread, so a tile's list in one workgroup of 64 left the other thread
+/// idle (the last phase 49-53 -> 43-44 ms, medians of 7; 16 for every
+/// phase made the crowded ones 20 -> 25 ms, each workgroup costing about
+/// 0.6 us).
+pub fn phase_workgroup(p: usize, n_phases: usize) -> u32 {
+    if p + 1 == n_phases && n_phases > 1 { 16 } else { WG }
+}
+
 /// How the tiled passes run the stage groups after stage 0 (indices into
 /// them): the first [`SINGLE_PHASES`] alone, then up to `budget` (the
 /// uniform buffers a phase may bind) in each phase. Survivors are compacted
@@ -270,7 +281,8 @@ pub fn tiled_source(
         }
         let _ = writeln!(
             out,
-            "    return alive;\n}}\n\n@compute @workgroup_size(64)\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n"
+            "    return alive;\n}}\n\n@compute @workgroup_size({})\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n",
+            phase_workgroup(p, phases.len())
         );
     }
     let mut copies = String::new();
@@ -361,6 +373,8 @@ pub(super) struct TiledPipes {
 pub(super) struct TilePhase {
     /// `tile_phase_P`.
     pub pipeline: wgpu::ComputePipeline,
+    /// Its workgroup size ([`phase_workgroup`]).
+    pub workgroup: u32,
     /// The stage groups it runs.
     pub groups: Vec<usize>,
     /// Those whose uniform buffers it binds (the others are baked).
@@ -429,6 +443,7 @@ impl TiledPipes {
     /// `phases` and, for each, the groups whose uniform buffers it binds
     /// ([`tiled_source`]).
     pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule, phases: Vec<Vec<usize>>, bound: Vec<Vec<usize>>) -> Result<Self, GpuError> {
+        let n_phases = phases.len();
         Ok(Self {
             pack: pipeline(gpu, module, "tile_pack", PACK)?,
             first: pipeline(gpu, module, "tile_first", FIRST)?,
@@ -441,7 +456,7 @@ impl TiledPipes {
                     let mut slots = PHASE.to_vec();
                     slots.extend((0..bound.len() as u32).map(|j| (PHASE_BINDING + j, Uniform)));
                     let pipeline = pipeline(gpu, module, &format!("tile_phase_{p}"), &slots)?;
-                    Ok(TilePhase { pipeline, groups, bound })
+                    Ok(TilePhase { pipeline, workgroup: phase_workgroup(p, n_phases), groups, bound })
                 })
                 .collect::<Result<_, GpuError>>()?,
         })
@@ -806,7 +821,7 @@ impl TiledPlan {
         for (bg, &n) in per_tile.iter().zip(counts) {
             if n > 0 {
                 pass.set_bind_group(0, bg, &[]);
-                pass.dispatch_workgroups(n.div_ceil(WG), 1, 1);
+                pass.dispatch_workgroups(n.div_ceil(phase.workgroup), 1, 1);
             }
         }
     }
