@@ -100,15 +100,17 @@ pub fn tiles_fit(c: &Cascade) -> bool {
 /// Stage groups after stage 0 that run as phases of their own.
 const SINGLE_PHASES: usize = 3;
 
-/// Invocations a workgroup of tiled phase `p` (of `n_phases`): 64, but 16
-/// for the last phase, which holds a few survivors a tile (21 on average
-/// for the default cascade at 640x480): llvmpipe runs a workgroup on one
-/// thread, so a tile's list in one workgroup of 64 left the other thread
-/// idle (the last phase 49-53 -> 43-44 ms, medians of 7; 16 for every
-/// phase made the crowded ones 20 -> 25 ms, each workgroup costing about
-/// 0.6 us).
-pub fn phase_workgroup(p: usize, n_phases: usize) -> u32 {
-    if p + 1 == n_phases && n_phases > 1 { 16 } else { WG }
+/// Invocations a workgroup of tiled phase `p`: 64 for the first two
+/// phases, then halving down to 16, as the survivors a tile thin out (the
+/// default cascade at 640x480 keeps 870, 500, 160 and 21 a tile on average
+/// for phases 0-3). llvmpipe runs a workgroup on one thread, so a tile's
+/// list in one or two workgroups of 64 left a thread idle; smaller
+/// workgroups cost about 0.6 us each where the lists are long. Measured
+/// (medians of 7): the last phase 49-53 -> 43-44 ms with 16; phase 2 with
+/// 32 came out 0-4 ms faster in five pairs of runs, within the noise; 16
+/// for every phase made phases 0 and 1 20 -> 25 ms each.
+pub fn phase_workgroup(p: usize) -> u32 {
+    (WG >> p.saturating_sub(1).min(2)).max(16)
 }
 
 /// How the tiled passes run the stage groups after stage 0 (indices into
@@ -282,7 +284,7 @@ pub fn tiled_source(
         let _ = writeln!(
             out,
             "    return alive;\n}}\n\n@compute @workgroup_size({})\nfn tile_phase_{p}(@builtin(global_invocation_id) gid: vec3<u32>) {{\n    let e = tile_item(gid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y)) {{ tile_append(e.item); }}\n}}\n",
-            phase_workgroup(p, phases.len())
+            phase_workgroup(p)
         );
     }
     let mut copies = String::new();
@@ -443,7 +445,6 @@ impl TiledPipes {
     /// `phases` and, for each, the groups whose uniform buffers it binds
     /// ([`tiled_source`]).
     pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule, phases: Vec<Vec<usize>>, bound: Vec<Vec<usize>>) -> Result<Self, GpuError> {
-        let n_phases = phases.len();
         Ok(Self {
             pack: pipeline(gpu, module, "tile_pack", PACK)?,
             first: pipeline(gpu, module, "tile_first", FIRST)?,
@@ -456,7 +457,7 @@ impl TiledPipes {
                     let mut slots = PHASE.to_vec();
                     slots.extend((0..bound.len() as u32).map(|j| (PHASE_BINDING + j, Uniform)));
                     let pipeline = pipeline(gpu, module, &format!("tile_phase_{p}"), &slots)?;
-                    Ok(TilePhase { pipeline, workgroup: phase_workgroup(p, n_phases), groups, bound })
+                    Ok(TilePhase { pipeline, workgroup: phase_workgroup(p), groups, bound })
                 })
                 .collect::<Result<_, GpuError>>()?,
         })
