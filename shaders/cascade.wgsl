@@ -552,10 +552,14 @@ fn first_skin(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgr
 // Grid window i (at `base` in its integral tables): its flag.
 fn judge_first(i: u32, l: Layer, base: i32, stride: i32) {
     let vnf = variance_norm(l, base, stride);
-    // One store of the three outcomes (stage 0 runs on flat windows too:
-    // under a mask it would cost the same).
-    let passed = first_stage_passes(l, base, stride, vnf);
-    flags[i] = select(select(1u, bitcast<u32>(vnf), passed), 0u, vnf == 0.0);
+    // One store of the three outcomes. (llvmpipe runs stage 0 for flat
+    // windows too, under a mask; a GPU skips it where a whole warp is flat,
+    // as with the fast mode's variance floor.)
+    var flag = 0u;
+    if vnf != 0.0 {
+        flag = select(1u, bitcast<u32>(vnf), first_stage_passes(l, base, stride, vnf));
+    }
+    flags[i] = flag;
 }
 
 struct Survivors {
