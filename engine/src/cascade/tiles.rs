@@ -833,6 +833,12 @@ impl TiledPlan {
     /// capacity.
     pub fn read_counts(&self, gpu: &Gpu, mut enc: wgpu::CommandEncoder, first: u32) -> Result<Vec<u32>, GpuError> {
         let size = u64::from(self.n_tiles) * 4;
+        if size == 0 {
+            // Nothing to read (a mapped range may not be empty); the work in
+            // `enc` still goes.
+            gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
+            return Ok(Vec::new());
+        }
         enc.copy_buffer_to_buffer(&self.tile_counts, u64::from(first) * 4, &self.count_staging, 0, size);
         gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
         let bytes = crate::context::map_read(gpu, &self.count_staging, size)?;
