@@ -112,11 +112,11 @@ pub struct Ring {
 
 type Builder = fn(&Gpu, &mut Ring) -> anyhow::Result<Box<dyn Stage>>;
 
-/// The registry: (name, what it measures, builder).
 /// `--stages haar`: how many times the per-kernel profile runs the
 /// detection's passes (each step gives its median).
 const HAAR_PROFILE_REPEATS: usize = 7;
 
+/// The registry: (name, what it measures, builder).
 pub const STAGES: &[(&str, &str, Builder)] = &[
     ("skin", "YCrCb box + 3x3 open/close -> 0/255 mask (publishes skin.mask)", skin_stage),
     ("skin-box", "YCrCb box only, no morphology (the --raw mask)", skin_box_stage),
