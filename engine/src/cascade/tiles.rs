@@ -531,6 +531,18 @@ pub(super) struct TiledInputs<'a> {
     pub gate: Option<(&'a TileGate, &'a wgpu::Buffer)>,
 }
 
+/// One direct dispatch per tile over its list of `counts[t]` entries, in
+/// workgroups of `workgroup` (the pipeline already set); tiles with an
+/// empty list are skipped.
+fn dispatch_lists(pass: &mut wgpu::ComputePass<'_>, per_tile: &[wgpu::BindGroup], counts: &[u32], workgroup: u32) {
+    for (bg, &n) in per_tile.iter().zip(counts) {
+        if n > 0 {
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups(n.div_ceil(workgroup), 1, 1);
+        }
+    }
+}
+
 fn entry(binding: u32, buffer: &wgpu::Buffer) -> wgpu::BindGroupEntry<'_> {
     wgpu::BindGroupEntry { binding, resource: buffer.as_entire_binding() }
 }
@@ -798,12 +810,7 @@ impl TiledPlan {
     /// The first pass of every tile on its gate list, `counts[t]` windows.
     fn record_listed(&self, pass: &mut wgpu::ComputePass<'_>, gate: &TileGate, binds: &GatedBinds, counts: &[u32]) {
         pass.set_pipeline(&gate.listed);
-        for (bg, &n) in binds.listed.iter().zip(counts) {
-            if n > 0 {
-                pass.set_bind_group(0, bg, &[]);
-                pass.dispatch_workgroups(n.div_ceil(WG), 1, 1);
-            }
-        }
+        dispatch_lists(pass, &binds.listed, counts, WG);
     }
 
     /// OpenCV's scan order, into each tile's list.
@@ -819,12 +826,7 @@ impl TiledPlan {
     pub fn record_phase(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, p: usize, counts: &[u32]) {
         let (Some(per_tile), Some(phase)) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
         pass.set_pipeline(&phase.pipeline);
-        for (bg, &n) in per_tile.iter().zip(counts) {
-            if n > 0 {
-                pass.set_bind_group(0, bg, &[]);
-                pass.dispatch_workgroups(n.div_ceil(phase.workgroup), 1, 1);
-            }
-        }
+        dispatch_lists(pass, per_tile, counts, phase.workgroup);
     }
 
     /// Copies counters `first .. first + n_tiles` (phase p's input counts
