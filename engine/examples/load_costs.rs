@@ -5,13 +5,14 @@
 //! per-lane loop, a uniform one a plain gather). Then what a branch costs:
 //! a heavy block that 7 of 8 batches of 8 lanes skip, or that 7 of 8 lanes
 //! of every batch skip, against every lane running it. Last, one grid as a
-//! direct and as an indirect dispatch, with the process's CPU time.
+//! direct and as an indirect dispatch, with the process's CPU time. Last,
+//! what a wait costs: small submissions under each [`WaitPolicy`].
 //! `cargo run --release -p marionette-engine --example load_costs`
 //!
 //! Each load kernel runs 2^18 invocations doing 8 loads (or nothing); the
 //! figure is (median wall time - the empty kernel's) / (invocations * 8).
 
-use marionette_engine::{Gpu, wgpu};
+use marionette_engine::{Gpu, GpuOptions, WaitPolicy, wgpu};
 use wgpu::util::DeviceExt;
 
 const SRC: &str = r#"
@@ -102,7 +103,8 @@ fn branch_lanes(@builtin(global_invocation_id) g: vec3<u32>) {
 const INVOCATIONS: u32 = 1 << 18;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let gpu = Gpu::new()?;
+    // Sleeping waits, like the measurements of the rounds before the spin.
+    let gpu = Gpu::with_options(&GpuOptions { wait: Some(WaitPolicy::Block), ..Default::default() })?;
     println!("adapter: {}", gpu.report().name);
     let dev = gpu.device();
     let module = gpu.shader("load_costs", SRC)?;
@@ -211,6 +213,75 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
     }
     dispatch_kinds(&gpu, &module, &out)?;
+    waits()?;
+    Ok(())
+}
+
+/// Small submissions (none, one, four dispatches of 3 workgroups of 16,
+/// like the tracker's CAMshift) and a 300 KiB clear, each followed by a
+/// wait, under a blocking and a spinning [`WaitPolicy`] on two contexts:
+/// 300 of each case, in turns of 50 rounds of the cases a policy; medians
+/// and 10th and 90th percentiles.
+fn waits() -> Result<(), Box<dyn std::error::Error>> {
+    const TINY: &str = "@group(0) @binding(0) var<storage, read_write> out: array<u32>;
+var<workgroup> red: array<u32, 16>;
+@compute @workgroup_size(16)
+fn tiny(@builtin(global_invocation_id) g: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
+    red[lid] = g.x;
+    workgroupBarrier();
+    if lid == 0u { out[g.x] = red[3]; }
+}";
+    let policies = [("block", WaitPolicy::Block), ("spin", WaitPolicy::DEFAULT)];
+    let cases: [(&str, u32, bool); 4] = [("empty", 0, false), ("1 dispatch", 1, false), ("4 dispatches", 4, false), ("clear 300 KiB", 0, true)];
+    let mut setups = Vec::new();
+    for (name, wait) in policies {
+        let gpu = Gpu::with_options(&GpuOptions { wait: Some(wait), ..Default::default() })?;
+        let module = gpu.shader("tiny", TINY)?;
+        let pipeline = gpu.compute_pipeline("tiny", &module, "tiny")?;
+        let buf = gpu.device().create_buffer(&wgpu::BufferDescriptor {
+            label: None,
+            size: 300 << 10,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let bind = gpu.device().create_bind_group(&wgpu::BindGroupDescriptor {
+            label: None,
+            layout: &pipeline.get_bind_group_layout(0),
+            entries: &[wgpu::BindGroupEntry { binding: 0, resource: buf.as_entire_binding() }],
+        });
+        setups.push((name, gpu, pipeline, buf, bind));
+    }
+    let mut times = vec![vec![Vec::new(); cases.len()]; setups.len()];
+    for _ in 0..6 {
+        for (s, (_, gpu, pipeline, buf, bind)) in setups.iter().enumerate() {
+            for (c, &(_, dispatches, clear)) in (0..50).flat_map(|_| cases.iter().enumerate()) {
+                let t = std::time::Instant::now();
+                let mut enc = gpu.device().create_command_encoder(&Default::default());
+                if clear {
+                    enc.clear_buffer(buf, 0, None);
+                }
+                {
+                    let mut pass = enc.begin_compute_pass(&Default::default());
+                    pass.set_pipeline(pipeline);
+                    pass.set_bind_group(0, bind, &[]);
+                    for _ in 0..dispatches {
+                        pass.dispatch_workgroups(3, 1, 1);
+                    }
+                }
+                gpu.queue().submit(Some(enc.finish()));
+                gpu.wait()?;
+                times[s][c].push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+    }
+    for (s, (name, ..)) in setups.iter().enumerate() {
+        for (c, (case, ..)) in cases.iter().enumerate() {
+            let t = &mut times[s][c];
+            t.sort_by(f64::total_cmp);
+            let at = |q: usize| t[(t.len() - 1) * q / 100];
+            println!("wait {name:5} {case:14} {:8.3} ms  (p10 {:.3}, p90 {:.3})", at(50), at(10), at(90));
+        }
+    }
     Ok(())
 }
 

@@ -7,6 +7,7 @@
 //! uncaptured-error handler and come back as [`GpuError`].
 
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 use crate::error::GpuError;
 
@@ -62,14 +63,85 @@ impl AdapterReport {
     }
 }
 
+/// How the host waits for submitted work: in [`Gpu::wait`] and in every
+/// read-back.
+///
+/// A blocking wait sleeps in the driver, and each wake-up then costs the
+/// scheduler's latency. On a software adapter every submission and every
+/// dispatch also hands work between threads (the queue thread, the
+/// rasteriser's workers, the caller), and on a virtual machine an idle core
+/// sleeps and wakes slowly. Measured on llvmpipe on a 2-core VM
+/// (`engine/examples/load_costs.rs`, "waits"): an empty submission took
+/// 0.14-0.21 ms with a blocking wait and 0.06-0.07 ms while the caller polled,
+/// and a caller that polls keeps a core awake for the driver's own
+/// hand-offs too, so even a long face detection got faster. Spinning is
+/// the usual answer for latency (CUDA's default when the cores outnumber
+/// the contexts; OpenCV's worker threads also spin before they sleep); the
+/// budget bounds the CPU it burns on a long wait, and `Block` is there for
+/// callers that would rather leave the core idle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitPolicy {
+    /// Sleep in the driver until the work is done.
+    Block,
+    /// Poll without sleeping, yielding the core between polls, for up to
+    /// `budget`; then sleep.
+    Spin { budget: Duration },
+}
+
+impl WaitPolicy {
+    /// The default: spin for up to [`DEFAULT_SPIN`].
+    pub const DEFAULT: Self = Self::Spin { budget: DEFAULT_SPIN };
+
+    /// Parses `block`, `spin` (the default budget) or `spin:MICROSECONDS`
+    /// (`MARIONETTE_GPU_WAIT`).
+    pub fn parse(text: &str) -> Result<Self, GpuError> {
+        let bad = || GpuError::Option {
+            name: "MARIONETTE_GPU_WAIT",
+            reason: format!("{text:?}: want block, spin or spin:MICROSECONDS"),
+        };
+        match text.trim() {
+            "block" => Ok(Self::Block),
+            "spin" => Ok(Self::DEFAULT),
+            t => {
+                let us = t.strip_prefix("spin:").ok_or_else(bad)?;
+                let us: u64 = us.parse().map_err(|_| bad())?;
+                Ok(Self::Spin { budget: Duration::from_micros(us) })
+            }
+        }
+    }
+
+    /// `MARIONETTE_GPU_WAIT` if set, else [`WaitPolicy::DEFAULT`].
+    pub fn from_env() -> Result<Self, GpuError> {
+        match std::env::var("MARIONETTE_GPU_WAIT") {
+            Ok(v) if !v.trim().is_empty() => Self::parse(&v),
+            _ => Ok(Self::DEFAULT),
+        }
+    }
+}
+
+impl Default for WaitPolicy {
+    fn default() -> Self {
+        Self::DEFAULT
+    }
+}
+
+/// How long a wait spins before it sleeps, by default: longer than one wait
+/// of a face detection at 1280x720 on llvmpipe (its longest pass), so that
+/// the common waits never sleep; a wait past it (a hung or very slow device)
+/// sleeps.
+pub const DEFAULT_SPIN: Duration = Duration::from_millis(250);
+
 /// Options for [`Gpu::new`]. The defaults read the environment like wgpu's
 /// examples: `WGPU_BACKEND` (e.g. `vulkan`, `gl`), `WGPU_ADAPTER_NAME`
 /// (a case-insensitive substring of the adapter's name) and
-/// `WGPU_POWER_PREF` (`low` or `high`).
+/// `WGPU_POWER_PREF` (`low` or `high`); and `MARIONETTE_GPU_WAIT` (see
+/// [`WaitPolicy::parse`]).
 #[derive(Debug, Clone, Default)]
 pub struct GpuOptions {
     /// Substring of the adapter name to pick; overrides `WGPU_ADAPTER_NAME`.
     pub adapter_name: Option<String>,
+    /// How to wait for the GPU; overrides `MARIONETTE_GPU_WAIT`.
+    pub wait: Option<WaitPolicy>,
 }
 
 /// The GPU context that every kernel borrows.
@@ -84,6 +156,7 @@ pub struct Gpu {
     uncaptured: Arc<Mutex<Option<String>>>,
     /// Set by the device-lost callback.
     lost: Arc<Mutex<Option<String>>>,
+    wait: WaitPolicy,
 }
 
 impl Gpu {
@@ -97,6 +170,10 @@ impl Gpu {
     }
 
     async fn new_async(options: &GpuOptions) -> Result<Self, GpuError> {
+        let wait = match options.wait {
+            Some(w) => w,
+            None => WaitPolicy::from_env()?,
+        };
         // 1. An instance with no display handle: compute only, headless.
         let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
 
@@ -208,7 +285,7 @@ impl Gpu {
             timestamp_queries: features.contains(wgpu::Features::TIMESTAMP_QUERY),
         };
         tracing::info!(adapter = %report.name, backend = %report.backend, "GPU ready");
-        Ok(Self { device, queue, adapter, report: Arc::new(report), uncaptured, lost })
+        Ok(Self { device, queue, adapter, report: Arc::new(report), uncaptured, lost, wait })
     }
 
     pub fn device(&self) -> &wgpu::Device {
@@ -261,12 +338,39 @@ impl Gpu {
         self.uncaptured.lock().ok().and_then(|mut s| s.take())
     }
 
+    /// How this context waits for the GPU.
+    pub fn wait_policy(&self) -> WaitPolicy {
+        self.wait
+    }
+
     /// Blocks until all submitted work is done.
     pub fn wait(&self) -> Result<(), GpuError> {
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| GpuError::Poll(e.to_string()))?;
-        self.check()
+        self.wait_until(|| None::<()>).map(|_| ())
+    }
+
+    /// Polls the device (which runs the callbacks of finished work) until
+    /// `ready` gives a value or the queue is empty, by the [`WaitPolicy`]:
+    /// spinning for up to its budget, then blocking until the queue is
+    /// empty. Returns `ready`'s value, None if it had none by then.
+    pub(crate) fn wait_until<T>(&self, mut ready: impl FnMut() -> Option<T>) -> Result<Option<T>, GpuError> {
+        let poll_err = |e: wgpu::PollError| GpuError::Poll(e.to_string());
+        if let WaitPolicy::Spin { budget } = self.wait {
+            let start = Instant::now();
+            loop {
+                let status = self.device.poll(wgpu::PollType::Poll).map_err(poll_err)?;
+                if let Some(v) = ready() {
+                    self.check()?;
+                    return Ok(Some(v));
+                }
+                if status.is_queue_empty() || start.elapsed() >= budget {
+                    break;
+                }
+                std::thread::yield_now();
+            }
+        }
+        self.device.poll(wgpu::PollType::wait_indefinitely()).map_err(poll_err)?;
+        self.check()?;
+        Ok(ready())
     }
 
     /// Compiles a WGSL module inside an error scope.
@@ -325,9 +429,8 @@ pub(crate) fn map_read(gpu: &Gpu, buffer: &wgpu::Buffer, size: u64) -> Result<Ve
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    gpu.wait()?;
-    rx.recv()
-        .map_err(|_| GpuError::Map("map callback never ran".into()))?
+    gpu.wait_until(|| rx.try_recv().ok())?
+        .ok_or_else(|| GpuError::Map("map callback never ran".into()))?
         .map_err(|e| GpuError::Map(e.to_string()))?;
     let bytes = slice.get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
     buffer.unmap();

@@ -27,6 +27,10 @@ pub enum GpuError {
     Poll(String),
     #[error("GPU buffer map failed: {0}")]
     Map(String),
+    /// An option (an environment variable or a setting) has a value the
+    /// engine does not understand.
+    #[error("bad value for {name}: {reason}")]
+    Option { name: &'static str, reason: String },
     /// A caller passed a size or buffer that does not fit the kernel.
     #[error("invalid input to {kernel}: {reason}")]
     Input { kernel: &'static str, reason: String },

@@ -24,7 +24,46 @@ fn an_unknown_adapter_name_is_a_clear_error() {
     let Some(_) = test_gpu() else { return };
     let e = marionette_engine::Gpu::with_options(&marionette_engine::GpuOptions {
         adapter_name: Some("no-such-adapter-xyz".into()),
+        ..Default::default()
     })
     .expect_err("no adapter has that name");
     assert!(e.to_string().contains("no-such-adapter-xyz"), "{e}");
+}
+
+#[test]
+fn wait_policies_parse_and_bad_values_name_the_variable() {
+    use marionette_engine::{DEFAULT_SPIN, WaitPolicy};
+    use std::time::Duration;
+    assert_eq!(WaitPolicy::parse("block").unwrap(), WaitPolicy::Block);
+    assert_eq!(WaitPolicy::parse("spin").unwrap(), WaitPolicy::Spin { budget: DEFAULT_SPIN });
+    assert_eq!(WaitPolicy::parse(" spin:250 ").unwrap(), WaitPolicy::Spin { budget: Duration::from_micros(250) });
+    assert_eq!(WaitPolicy::parse("spin:0").unwrap(), WaitPolicy::Spin { budget: Duration::ZERO });
+    for bad in ["", "busy", "spin:", "spin:-3", "spin:1.5", "block:2"] {
+        let e = WaitPolicy::parse(bad).expect_err(bad).to_string();
+        assert!(e.contains("MARIONETTE_GPU_WAIT") && e.contains("spin:MICROSECONDS"), "{bad:?}: {e}");
+    }
+}
+
+/// Every policy reads back what the GPU wrote: blocking, spinning past the
+/// work, and a zero budget (straight to the blocking wait).
+#[test]
+fn every_wait_policy_reads_back_the_same_bytes() {
+    use marionette_engine::{GpuOptions, WaitPolicy, wgpu};
+    use std::time::Duration;
+    let Some(_) = test_gpu() else { return };
+    let words: Vec<u32> = (0..4096u32).map(|i| i.wrapping_mul(2_654_435_761)).collect();
+    for wait in [WaitPolicy::Block, WaitPolicy::Spin { budget: Duration::from_secs(1) }, WaitPolicy::Spin { budget: Duration::ZERO }] {
+        let gpu = marionette_engine::Gpu::with_options(&GpuOptions { wait: Some(wait), ..Default::default() }).expect("the test adapter");
+        assert_eq!(gpu.wait_policy(), wait);
+        let buf = gpu.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some("wait test"),
+            size: 4 * words.len() as u64,
+            usage: wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        gpu.queue().write_buffer(&buf, 0, bytemuck::cast_slice(&words));
+        let back = gpu.read_buffer(&buf, 0, buf.size()).expect("read back");
+        assert_eq!(bytemuck::cast_slice::<u8, u32>(&back), &words[..], "{wait:?}");
+        gpu.wait().expect("an idle queue waits at once");
+    }
 }

@@ -435,7 +435,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         builders.push((*n, *b));
     }
     let sizes: Vec<(u32, u32)> = args.sizes.iter().map(|s| parse_size(s)).collect::<anyhow::Result<_>>()?;
-    let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone() })?;
+    let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
     if args.tracking {
         return super::bench_track::run(&gpu, &sizes, args.frames, args.warmup, args.json);
     }
@@ -548,7 +548,7 @@ mod haar {
         let path = cascade::locate(None, cascade::DEFAULT_CASCADE)?;
         let c = Cascade::from_file(&path)?;
         let params = DetectParams { scale_factor: 1.1, min_neighbors: 3, min_size: (24, 24), max_size: None };
-        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone() })?;
+        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
         let mut gc = GpuCascade::new(&gpu, &c)?;
         let mut results = Vec::new();
         for &(w, h) in &sizes {

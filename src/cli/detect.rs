@@ -91,7 +91,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let gate = args.min_skin.or(args.fast.then_some(cascade::FAST_MIN_SKIN)).map(cascade::SkinGate::new).transpose()?;
     let mut gpu_state: Option<(Gpu, GpuCascade)> = None;
     if !args.cpu {
-        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone() })?;
+        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
         let mut gc = GpuCascade::new(&gpu, &c)?;
         gc.set_skin_gate(&gpu, gate)?;
         gpu_state = Some((gpu, gc));
