@@ -459,14 +459,21 @@ impl Perception for GpuPerception {
             gpu.queue().submit(Some(enc.finish()));
             Ok(())
         })??;
-        let counts = self.cells.read(gpu)?;
-        let mut parts = if jobs.jobs.is_empty() { Vec::new() } else { self.shift.read(gpu, &self.prob, &jobs.jobs)? };
+        // The next frame goes up into the other slot: its copy into the
+        // upload buffer overlaps this frame's kernels, and the GPU copies it
+        // at the next submission. Where the width needs a raw skin mask,
+        // whose submission the read-backs below would wait for, it goes up
+        // after them, while the host tracks this frame.
+        let (gpu, early) = (gpu.clone(), matches!(self.projection, Projection::InPlace));
+        if early && let Some(next) = self.ahead.take() {
+            self.upload(1 - self.current, next)?;
+        }
+        let counts = self.cells.read(&gpu)?;
+        let mut parts = if jobs.jobs.is_empty() { Vec::new() } else { self.shift.read(&gpu, &self.prob, &jobs.jobs)? };
         let hands = parts.split_off(request.head.map_or(0, |_| 1));
         let head = parts;
         let shape = self.cells.shape();
         let grid = Grid { cell: CELL, cols: shape.cols, rows: shape.rows, counts };
-        // The next frame goes up (with its raw skin mask, where the width
-        // needs one) while the host tracks this one and reads the frame after.
         if let Some(next) = self.ahead.take() {
             self.upload(1 - self.current, next)?;
         }
