@@ -24,7 +24,7 @@
 //! llvmpipe a small indirect dispatch costs about twice a direct one, most
 //! of it waiting (`examples/load_costs.rs`).
 //!
-//! The cost is one dispatch per tile and pass (about 20-40 us each on
+//! The cost is one dispatch per tile and pass (tens of microseconds each on
 //! llvmpipe), a submission and a read-back of one counter per tile before
 //! each list pass, and a copy of every layer; on a real GPU the storage
 //! path's cached reads are cheap, so [`IntegralSpace::for_adapter`] picks
