@@ -343,7 +343,8 @@ impl Gpu {
         self.wait
     }
 
-    /// Blocks until all submitted work is done.
+    /// Returns once all submitted work is done, waiting by the
+    /// [`WaitPolicy`].
     pub fn wait(&self) -> Result<(), GpuError> {
         self.wait_until(|| None::<()>).map(|_| ())
     }

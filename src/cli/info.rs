@@ -1,6 +1,6 @@
 //! `marionette info`: which GPU adapter the engine gets, and its limits.
 
-use marionette_engine::{Gpu, GpuOptions};
+use marionette_engine::{Gpu, GpuOptions, WaitPolicy};
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
@@ -23,6 +23,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     println!("backend:     {}", r.backend);
     println!("device type: {}{}", r.device_type, if r.is_software() { " (software)" } else { "" });
     println!("driver:      {} {}", r.driver, r.driver_info);
+    let wait = match gpu.wait_policy() {
+        WaitPolicy::Block => "block (sleeps in the driver)".to_owned(),
+        WaitPolicy::Spin { budget } => format!("spin for up to {} ms, then sleep", budget.as_secs_f64() * 1e3),
+    };
+    println!("GPU waits:   {wait} (MARIONETTE_GPU_WAIT)");
     println!("limits:");
     println!("  max storage buffer binding  {} bytes", r.max_storage_buffer_binding_size);
     println!("  max buffer size             {} bytes", r.max_buffer_size);
