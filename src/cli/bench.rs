@@ -192,6 +192,14 @@ struct Report<'a> {
     results: Vec<SizeResult>,
 }
 
+/// The benches' first line: the adapter, and the CPUs this process may run
+/// on (its affinity: `taskset -c 0 marionette bench ...` shows 1), since on
+/// a software adapter they are the GPU.
+pub(super) fn adapter_line(r: &AdapterReport) -> String {
+    let cpus = std::thread::available_parallelism().map_or_else(|_| "?".to_owned(), |n| n.to_string());
+    format!("adapter: {} ({}, {}); CPUs available to this process: {cpus}", r.name, r.backend, r.device_type)
+}
+
 pub(super) fn median(v: &mut [f64]) -> f64 {
     if v.is_empty() {
         return f64::NAN;
@@ -451,7 +459,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
-    println!("adapter: {} ({}, {})", r.name, r.backend, r.device_type);
+    println!("{}", adapter_line(r));
     println!(
         "{} frames after {} warm-up, {} in flight, {}; stage ms: {}; medians",
         args.frames,
@@ -671,7 +679,7 @@ mod haar {
             println!("{}", serde_json::json!({ "adapter": r, "stage": "haar", "frames": args.frames, "warmup": args.warmup, "results": results }));
             return Ok(());
         }
-        println!("adapter: {} ({}, {})", r.name, r.backend, r.device_type);
+        println!("{}", super::adapter_line(r));
         println!("haar: {}; {} frames after {} warm-up, medians", WHAT, args.frames, args.warmup);
         for res in &results {
             println!("{}x{}: {}", res.width, res.height, res.frame);

@@ -146,7 +146,7 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
         println!("{}", serde_json::to_string(&report)?);
         return Ok(());
     }
-    println!("adapter: {} ({}, {})", r.name, r.backend, r.device_type);
+    println!("{}", super::bench::adapter_line(r));
     println!(
         "tracking loop (head + both hands, {finder_name} face finder): {frames} frames after {warmup} warm-up, 2 in flight; wall-clock medians"
     );
