@@ -7,6 +7,7 @@
 //! Data stays on the GPU between stages. Only small results (candidate
 //! lists, moments) are read back, unless a caller asks for a full frame.
 
+pub mod affinity;
 pub mod backproject;
 pub mod camshift;
 pub mod cascade;

@@ -778,12 +778,39 @@ impl GpuCascade {
         params: &DetectParams,
     ) -> Result<Vec<Rect>, CascadeError> {
         super::cpu::check_rgb(rgb, width, height)?;
+        let levels = scale_levels(&self.cascade, width, height, params)?;
+        self.detect_raw_rgb_levels(gpu, rgb, width, height, &levels)
+    }
+
+    /// [`GpuCascade::detect_raw_rgb`] at some of the frame's levels only:
+    /// `levels` is a run of [`scale_levels`] of this frame (and these
+    /// parameters), whose candidates are those the whole detection finds at
+    /// those levels, in the same order. For splitting one detection between
+    /// devices ([`super::split`]).
+    pub fn detect_raw_rgb_levels(
+        &mut self,
+        gpu: &Gpu,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        levels: &[ScaleLevel],
+    ) -> Result<Vec<Rect>, CascadeError> {
+        super::cpu::check_rgb(rgb, width, height)?;
+        if let Some(l) = levels.iter().find(|l| (l.image_width, l.image_height) != (width, height)) {
+            return Err(CascadeError::Params(format!(
+                "a level of a {}x{} image for a {width}x{height} frame",
+                l.image_width, l.image_height
+            )));
+        }
+        if levels.is_empty() {
+            return Ok(Vec::new());
+        }
         let frame = match self.frame.take() {
             Some(f) if f.width() == width && f.height() == height => f,
             _ => GpuFrame::new(gpu, width, height)?,
         };
         frame.upload(gpu, rgb)?;
-        let out = self.detect_raw_frame(gpu, &frame, params);
+        let out = self.encode_pyramid(gpu, &frame, levels).and_then(|enc| self.evaluate(gpu, levels, Some(enc)));
         self.frame = Some(frame);
         out
     }

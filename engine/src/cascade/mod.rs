@@ -15,6 +15,7 @@
 
 pub mod cpu;
 pub mod gpu;
+pub mod split;
 pub mod tiles;
 mod xml;
 

@@ -1,0 +1,94 @@
+//! A detection split between devices on single cores (`SplitCascade`)
+//! finds the candidates of one device, on the shared photos; its level
+//! split and its errors.
+#![expect(clippy::unwrap_used, reason = "test helpers outside #[test] fns unwrap too")]
+
+use std::path::Path;
+
+use marionette_engine::affinity::{allowed_cpus, pin_current_thread};
+use marionette_engine::cascade::split::{SplitCascade, split_levels};
+use marionette_engine::cascade::{Cascade, DetectParams, gpu::GpuCascade, scale_levels};
+use marionette_engine::testing::{shared_dir, test_gpu};
+
+fn cascade() -> Option<Cascade> {
+    let p = Path::new("/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml");
+    if !p.is_file() {
+        assert!(std::env::var_os("CI").is_none(), "opencv-data must be installed under CI");
+        eprintln!("SKIPPED: opencv-data not installed");
+        return None;
+    }
+    Some(Cascade::from_file(p).unwrap())
+}
+
+fn params() -> DetectParams {
+    DetectParams { scale_factor: 1.1, min_neighbors: 3, min_size: (24, 24), max_size: None }
+}
+
+/// Two workers on the first two CPUs this process may use (one CPU twice
+/// where it has one), and three, so that a core carries two workers.
+#[test]
+fn split_detection_finds_the_candidates_of_one_device() {
+    let (Some(gpu), Some(c), Some(shared)) = (test_gpu(), cascade(), shared_dir()) else { return };
+    let cpus = allowed_cpus();
+    let two = vec![cpus[0], *cpus.get(1).unwrap_or(&cpus[0])];
+    let three = vec![two[0], two[1], two[0]];
+    let mut one = GpuCascade::new(gpu, &c).unwrap();
+    let mut splits: Vec<SplitCascade> =
+        [two, three].iter().map(|cpus| SplitCascade::new(&Default::default(), &c, cpus).unwrap()).collect();
+    assert_eq!(splits[0].adapter_name(), gpu.report().name);
+    let mut total = 0;
+    for name in ["feat_multi_face.png", "fr_obama3.png", "sk_astronaut.png"] {
+        let path = shared.join("faces/images").join(name);
+        let img = image::open(&path).unwrap().to_rgb8();
+        let (w, h) = img.dimensions();
+        let mut want = one.detect_raw_rgb(gpu, img.as_raw(), w, h, &params()).unwrap();
+        want.sort_unstable();
+        assert!(!want.is_empty(), "{name}: no candidates at all");
+        total += want.len();
+        for s in &mut splits {
+            // A device's own order depends on its atomic appends: compare sets.
+            let mut got = s.detect_raw_rgb(img.as_raw(), w, h, &params()).unwrap();
+            got.sort_unstable();
+            assert_eq!(got, want, "{name}: split over CPUs {:?}", s.cpus());
+        }
+    }
+    eprintln!("{total} candidates, identical split and whole");
+}
+
+#[test]
+fn levels_split_into_contiguous_runs_of_about_the_same_windows() {
+    let Some(c) = cascade() else { return };
+    let levels = scale_levels(&c, 640, 480, &params()).unwrap();
+    let windows = |ls: &[marionette_engine::cascade::ScaleLevel]| -> u64 {
+        ls.iter().map(|l| u64::from(l.scan_width.div_ceil(l.ystep)) * u64::from(l.scan_height.div_ceil(l.ystep))).sum()
+    };
+    let total = windows(&levels);
+    for parts in 1..=4 {
+        let runs = split_levels(&levels, parts);
+        assert_eq!(runs.len(), parts);
+        // In order and complete.
+        assert_eq!(runs.concat(), levels, "{parts} parts");
+        for r in &runs {
+            let share = windows(r) as f64 / total as f64;
+            // Levels are whole: a run is within one level's windows of its share.
+            let biggest = windows(&levels[..1]) as f64 / total as f64;
+            assert!((share - 1.0 / parts as f64).abs() <= biggest, "{parts} parts: a run of {share:.3}");
+        }
+    }
+    assert_eq!(split_levels(&[], 3).iter().map(|r| r.len()).sum::<usize>(), 0);
+}
+
+#[test]
+fn bad_cpus_are_errors_that_name_them() {
+    let (Some(_gpu), Some(c)) = (test_gpu(), cascade()) else { return };
+    let e = SplitCascade::new(&Default::default(), &c, &[]).unwrap_err().to_string();
+    assert!(e.contains("at least one CPU"), "{e}");
+    let e = SplitCascade::new(&Default::default(), &c, &[100_000]).unwrap_err().to_string();
+    assert!(e.contains("CPU 100000") && e.contains("may run on"), "{e}");
+    let e = pin_current_thread(100_000).unwrap_err().to_string();
+    assert!(e.contains("CPU 100000"), "{e}");
+    // A bad frame from a good detector is an error too, and the workers live on.
+    let mut s = SplitCascade::new(&Default::default(), &c, &allowed_cpus()[..1]).unwrap();
+    assert!(s.detect_raw_rgb(&[0; 10], 64, 64, &params()).is_err());
+    assert!(s.detect_raw_rgb(&vec![0; 64 * 64 * 3], 64, 64, &params()).unwrap().is_empty());
+}
