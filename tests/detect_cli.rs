@@ -161,3 +161,37 @@ fn detect_reads_the_synth_source_directly() {
         assert_eq!(l["faces"].as_array().unwrap().len(), 1, "{l}");
     }
 }
+
+/// `--cpus` splits each detection between one device per CPU: the same
+/// faces as one device, on two shared photos; a CPU the process may not use
+/// and the skin gate are refused with errors that say so.
+#[test]
+fn detect_split_between_cpus_finds_the_same_faces() {
+    let Some(dir) = marionette_engine::testing::shared_dir() else { return };
+    if !cascade_installed() || marionette_engine::testing::test_gpu().is_none() {
+        return;
+    }
+    let imgs = ["feat_multi_face.png", "fr_obama3.png"].map(|n| dir.join("faces/images").join(n));
+    let cpus = marionette_engine::affinity::allowed_cpus();
+    let list = format!("{},{}", cpus[0], cpus.get(1).unwrap_or(&cpus[0]));
+    let run = |extra: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_marionette")).arg("detect").arg("--json").args(extra).args(&imgs).output().unwrap();
+        assert!(out.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&out.stderr));
+        json_lines(&out.stdout)
+    };
+    let one = run(&[]);
+    assert_eq!(one.len(), 2);
+    assert!(one.iter().all(|l| !l["faces"].as_array().unwrap().is_empty()), "{one:?}");
+    assert_eq!(run(&["--cpus", &list]), one);
+    for (args, want) in [(["--cpus", "100000"], "CPU 100000"), (["--cpus", "0"], "skin gate")] {
+        let mut a: Vec<&str> = vec!["detect"];
+        a.extend(args);
+        if want == "skin gate" {
+            a.push("--fast");
+        }
+        let out = Command::new(env!("CARGO_BIN_EXE_marionette")).args(&a).arg(&imgs[0]).output().unwrap();
+        assert!(!out.status.success(), "{a:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(want), "{a:?}: {err}");
+    }
+}

@@ -530,6 +530,10 @@ mod haar {
         /// variance floor: (faces, GPU ms, CPU twin ms).
         skin_gate: (usize, f64, Option<f64>),
         skin_and_floor: (usize, f64, Option<f64>),
+        /// On a software adapter with two or more CPUs: the same detection
+        /// split between one device per CPU (`SplitCascade`): (CPUs, faces,
+        /// median ms per frame).
+        split: Option<(Vec<usize>, usize, f64)>,
         /// Each kernel alone (ms), and survivors after stage 0 and each stage group.
         profile: Vec<(String, f64)>,
         survivors: Vec<u32>,
@@ -558,6 +562,14 @@ mod haar {
         let params = DetectParams { scale_factor: 1.1, min_neighbors: 3, min_size: (24, 24), max_size: None };
         let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
         let mut gc = GpuCascade::new(&gpu, &c)?;
+        // One device per core: where the adapter is the CPU, and has two.
+        let cpus = marionette_engine::affinity::allowed_cpus();
+        let mut split = if gpu.report().is_software() && cpus.len() >= 2 {
+            let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
+            Some(cascade::split::SplitCascade::new(&options, &c, &cpus)?)
+        } else {
+            None
+        };
         let mut results = Vec::new();
         for &(w, h) in &sizes {
             let (rgb, name) = frame(args, w, h)?;
@@ -575,6 +587,25 @@ mod haar {
                 faces = detect(&mut gc)?;
                 ms.push(t.elapsed().as_secs_f64() * 1e3);
             }
+            let split_result = match split.as_mut() {
+                Some(sc) => {
+                    let mut split_faces = Vec::new();
+                    let mut split_ms = Vec::new();
+                    for i in 0..args.warmup + args.frames {
+                        let t = Instant::now();
+                        let raw = sc.detect_raw_rgb(&rgb, w, h, &params)?;
+                        split_faces = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS);
+                        if i >= args.warmup {
+                            split_ms.push(t.elapsed().as_secs_f64() * 1e3);
+                        }
+                    }
+                    if split_faces.len() != faces.len() {
+                        anyhow::bail!("{w}x{h}: the split detection found {} faces, one device {}", split_faces.len(), faces.len());
+                    }
+                    Some((sc.cpus(), split_faces.len(), median(&mut split_ms)))
+                }
+                None => None,
+            };
             let mut gray = vec![0u8; rgb.len() / 3];
             marionette_engine::pyramid::cpu::rgb_to_gray(&rgb, w, h, &mut gray)?;
             let mut cpu_ms = Vec::new();
@@ -670,6 +701,7 @@ mod haar {
                 roi_faces,
                 skin_gate,
                 skin_and_floor,
+                split: split_result,
                 profile: prof.steps,
                 survivors: prof.survivors,
             });
@@ -690,6 +722,9 @@ mod haar {
                 res.gpu_ms,
                 1e3 / res.gpu_ms
             );
+            if let Some((cpus, n, ms)) = &res.split {
+                println!("  split, one device per CPU ({cpus:?}): {n} faces; GPU {ms:.1} ms/frame ({:.1} fps)", 1e3 / ms);
+            }
             let fcpu = res.fast_cpu_twin_ms.map_or("-".to_owned(), |v| format!("{v:.1}"));
             println!(
                 "  fast mode (min stddev {}): {} faces; GPU {:.1} ms/frame; CPU twin {fcpu} ms/frame",

@@ -7,7 +7,7 @@
 use std::path::PathBuf;
 
 use anyhow::Context;
-use marionette_engine::cascade::{self, Cascade, DetectParams, gpu::GpuCascade};
+use marionette_engine::cascade::{self, Cascade, DetectParams, gpu::GpuCascade, split::SplitCascade};
 use marionette_engine::{Gpu, GpuOptions};
 use marionette_host::source::{SourceOptions, frames, open_source, parse_size};
 
@@ -64,6 +64,11 @@ pub struct Args {
     /// Pick the GPU adapter whose name contains this.
     #[arg(long)]
     adapter: Option<String>,
+    /// Split each detection between one device per listed CPU, e.g. 0,1
+    /// (`SplitCascade`, same faces): faster on a software adapter where
+    /// work handed between cores is slow. Not with the skin gate.
+    #[arg(long, value_delimiter = ',')]
+    cpus: Option<Vec<usize>>,
     /// One JSON line per image or frame: {"image", "frame", "faces": [[x, y, w, h], ...]}.
     #[arg(long)]
     json: bool,
@@ -89,12 +94,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         max_size: args.max_size.map(|m| (m, m)),
     };
     let gate = args.min_skin.or(args.fast.then_some(cascade::FAST_MIN_SKIN)).map(cascade::SkinGate::new).transpose()?;
+    let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
     let mut gpu_state: Option<(Gpu, GpuCascade)> = None;
-    if !args.cpu {
-        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
-        let mut gc = GpuCascade::new(&gpu, &c)?;
-        gc.set_skin_gate(&gpu, gate)?;
-        gpu_state = Some((gpu, gc));
+    let mut split: Option<SplitCascade> = None;
+    match (&args.cpus, args.cpu) {
+        (Some(_), true) => anyhow::bail!("--cpus splits the GPU detection; it does not go with --cpu"),
+        (Some(_), false) if gate.is_some() => anyhow::bail!("--cpus does not go with the skin gate (--fast or --min-skin)"),
+        (Some(cpus), false) => split = Some(SplitCascade::new(&options, &c, cpus)?),
+        (None, false) => {
+            let gpu = Gpu::with_options(&options)?;
+            let mut gc = GpuCascade::new(&gpu, &c)?;
+            gc.set_skin_gate(&gpu, gate)?;
+            gpu_state = Some((gpu, gc));
+        }
+        (None, true) => {}
     }
     let options = SourceOptions { size: args.size.as_deref().map(parse_size).transpose()?, fps: args.fps };
     for input in &args.inputs {
@@ -114,6 +127,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let rgb: std::borrow::Cow<'_, [u8]> =
                     if whole { (&frame.rgb[..]).into() } else { cascade::crop(&frame.rgb, fw, 3, region)?.into() };
                 let raw = match &mut gpu_state {
+                    _ if let Some(sc) = split.as_mut() => {
+                        sc.detect_raw_rgb(&rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
+                    }
                     Some((gpu, gc)) => {
                         gc.detect_raw_rgb(gpu, &rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
                     }
