@@ -51,6 +51,11 @@ pub struct Args {
     /// Haar cascade (the fallback when no cascade file is installed).
     #[arg(long)]
     skin_faces: bool,
+    /// Run on this CPU core only, the GPU device's threads too (a software
+    /// adapter on a machine whose cores hand work over slowly; see the
+    /// README's "One core or two"). Like `taskset -c N`.
+    #[arg(long)]
+    pin_cpu: Option<usize>,
 }
 
 fn default_source() -> String {
@@ -106,6 +111,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         let p = CpuPerception::new(face_finder(&args)?);
         drive(Pipeline { tracker, perception: p, projection }, &mut *source, &args, &spec)
     } else {
+        // Pinned before the device is made: its driver threads inherit it.
+        if let Some(cpu) = args.pin_cpu {
+            marionette_engine::affinity::pin_current_thread(cpu)?;
+        }
         let gpu = marionette_engine::Gpu::new()?;
         let p = GpuPerception::new(&gpu, w, h, face_finder(&args)?)?;
         drive(Pipeline { tracker, perception: p, projection }, &mut *source, &args, &spec)
