@@ -25,7 +25,8 @@ fn params() -> DetectParams {
 }
 
 /// Two workers on the first two CPUs this process may use (one CPU twice
-/// where it has one), and three, so that a core carries two workers.
+/// where it has one), and three, so that a core carries two workers; three
+/// frames of each photo, so that the later ones split by learnt costs.
 #[test]
 fn split_detection_finds_the_candidates_of_one_device() {
     let (Some(gpu), Some(c), Some(shared)) = (test_gpu(), cascade(), shared_dir()) else { return };
@@ -46,10 +47,14 @@ fn split_detection_finds_the_candidates_of_one_device() {
         assert!(!want.is_empty(), "{name}: no candidates at all");
         total += want.len();
         for s in &mut splits {
-            // A device's own order depends on its atomic appends: compare sets.
-            let mut got = s.detect_raw_rgb(img.as_raw(), w, h, &params()).unwrap();
-            got.sort_unstable();
-            assert_eq!(got, want, "{name}: split over CPUs {:?}", s.cpus());
+            // The first frame of a size splits by windows, the next ones by
+            // the costs learnt. A device's own order depends on its atomic
+            // appends: compare sets.
+            for frame in 0..3 {
+                let mut got = s.detect_raw_rgb(img.as_raw(), w, h, &params()).unwrap();
+                got.sort_unstable();
+                assert_eq!(got, want, "{name} frame {frame}: split over CPUs {:?}", s.cpus());
+            }
         }
     }
     eprintln!("{total} candidates, identical split and whole");

@@ -10,10 +10,12 @@
 //! the 2-core machine of the README it ran faster on one core than on two.
 //! [`SplitCascade`] keeps both: one worker thread per core, pinned there
 //! before it creates its own device (whose driver threads inherit the pin),
-//! each searching a contiguous run of the pyramid's levels, about the same
-//! number of windows each ([`split_levels`]). The candidates are those of
-//! one [`GpuCascade`] (the same set, tested on the shared photos; a
-//! device's own order already depends on its atomic appends).
+//! each searching a contiguous run of the pyramid's levels: at first about
+//! the same number of windows each ([`split_levels`]), then runs of about
+//! the same cost as the workers' times of the frame before say. The
+//! candidates are those of one [`GpuCascade`] (the same set, tested on the
+//! shared photos; a device's own order already depends on its atomic
+//! appends).
 
 use std::sync::Arc;
 use std::sync::mpsc;
@@ -32,23 +34,64 @@ fn windows(l: &ScaleLevel) -> u64 {
 /// `levels` cut into `parts` contiguous runs (some may be empty) of about
 /// the same number of windows each, in order.
 pub fn split_levels(levels: &[ScaleLevel], parts: usize) -> Vec<&[ScaleLevel]> {
+    let costs: Vec<f64> = levels.iter().map(|l| windows(l) as f64).collect();
+    split_by_cost(&costs, parts).into_iter().map(|r| &levels[r]).collect()
+}
+
+/// Index ranges cutting `costs` into `parts` contiguous runs of about the
+/// same total each: a level goes to the run its cost's midpoint falls in.
+fn split_by_cost(costs: &[f64], parts: usize) -> Vec<std::ops::Range<usize>> {
     let parts = parts.max(1);
-    let total: u64 = levels.iter().map(windows).sum();
+    let total: f64 = costs.iter().sum();
     let mut out = Vec::with_capacity(parts);
-    let (mut start, mut seen) = (0, 0u64);
+    let (mut start, mut seen) = (0, 0.0);
     for k in 1..parts {
-        // Run k - 1 ends where the windows so far pass k / parts of the total.
-        let goal = total * k as u64 / parts as u64;
+        let goal = total * k as f64 / parts as f64;
         let mut end = start;
-        while end < levels.len() && seen + windows(&levels[end]) / 2 < goal {
-            seen += windows(&levels[end]);
+        while end < costs.len() && seen + costs[end] / 2.0 < goal {
+            seen += costs[end];
             end += 1;
         }
-        out.push(&levels[start..end]);
+        out.push(start..end);
         start = end;
     }
-    out.push(&levels[start..]);
+    out.push(start..costs.len());
     out
+}
+
+/// What a level's windows cost, learnt from the workers' times: a run's
+/// milliseconds spread over its levels by their windows. Kept for one set
+/// of levels (a frame size and parameters); a new set starts from windows
+/// alone.
+#[derive(Debug, Default)]
+struct Costs {
+    levels: Vec<ScaleLevel>,
+    /// Milliseconds a window, per level; `None` until a run measured it.
+    per_window: Vec<Option<f64>>,
+}
+
+impl Costs {
+    /// The estimated cost of each level (unmeasured levels at the mean
+    /// rate of the measured ones, or at 1 a window before any).
+    fn estimate(&mut self, levels: &[ScaleLevel]) -> Vec<f64> {
+        if self.levels != levels {
+            self.levels = levels.to_vec();
+            self.per_window = vec![None; levels.len()];
+        }
+        let known: Vec<f64> = self.per_window.iter().flatten().copied().collect();
+        let mean = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
+        levels.iter().zip(&self.per_window).map(|(l, r)| windows(l) as f64 * r.unwrap_or(mean)).collect()
+    }
+
+    /// A run of levels took `ms`.
+    fn learn(&mut self, run: std::ops::Range<usize>, ms: f64) {
+        let w: u64 = self.levels[run.clone()].iter().map(windows).sum();
+        if w > 0 && ms.is_finite() {
+            for r in &mut self.per_window[run] {
+                *r = Some(ms / w as f64);
+            }
+        }
+    }
 }
 
 struct Job {
@@ -58,7 +101,8 @@ struct Job {
     levels: Vec<ScaleLevel>,
 }
 
-type Reply = Result<Vec<Rect>, CascadeError>;
+/// The run's candidates and its milliseconds.
+type Reply = Result<(Vec<Rect>, f64), CascadeError>;
 
 struct Worker {
     cpu: usize,
@@ -80,6 +124,7 @@ pub struct SplitCascade {
     cascade: Cascade,
     workers: Vec<Worker>,
     adapter: String,
+    costs: Costs,
 }
 
 impl SplitCascade {
@@ -119,7 +164,10 @@ impl SplitCascade {
                         }
                     };
                     for job in job_rx {
-                        let out = gc.detect_raw_rgb_levels(&gpu, &job.rgb, job.width, job.height, &job.levels);
+                        let t = std::time::Instant::now();
+                        let out = gc
+                            .detect_raw_rgb_levels(&gpu, &job.rgb, job.width, job.height, &job.levels)
+                            .map(|rects| (rects, t.elapsed().as_secs_f64() * 1e3));
                         if reply_tx.send(out).is_err() {
                             return;
                         }
@@ -131,7 +179,7 @@ impl SplitCascade {
             workers.push(worker);
             adapter = ready?;
         }
-        Ok(Self { cascade: cascade.clone(), workers, adapter })
+        Ok(Self { cascade: cascade.clone(), workers, adapter, costs: Costs::default() })
     }
 
     /// The adapter the workers run on (each has its own device of it).
@@ -144,35 +192,38 @@ impl SplitCascade {
         self.workers.iter().map(|w| w.cpu).collect()
     }
 
-    /// [`GpuCascade::detect_raw_rgb`], the levels split between the workers
-    /// ([`split_levels`]), which run at once; the workers' candidates one
-    /// after the other, smallest windows first.
+    /// [`GpuCascade::detect_raw_rgb`], the levels split between the workers,
+    /// which run at once; the workers' candidates one after the other,
+    /// smallest windows first. The first frame of a size splits the levels
+    /// by their windows ([`split_levels`]); each later one by what the
+    /// levels cost the frame before (each worker's time spread over its
+    /// levels), so that on a video the workers finish together.
     pub fn detect_raw_rgb(&mut self, rgb: &[u8], width: u32, height: u32, params: &DetectParams) -> Result<Vec<Rect>, CascadeError> {
         super::cpu::check_rgb(rgb, width, height)?;
         let levels = scale_levels(&self.cascade, width, height, params)?;
-        let parts = split_levels(&levels, self.workers.len());
+        let runs = split_by_cost(&self.costs.estimate(&levels), self.workers.len());
         let rgb: Arc<[u8]> = Arc::from(rgb);
-        let mut sent = Vec::with_capacity(parts.len());
-        for (w, part) in self.workers.iter().zip(&parts) {
-            if part.is_empty() {
-                sent.push(false);
-                continue;
+        for (w, run) in self.workers.iter().zip(&runs) {
+            if !run.is_empty() {
+                let job = Job { rgb: Arc::clone(&rgb), width, height, levels: levels[run.clone()].to_vec() };
+                w.jobs.as_ref().ok_or_else(|| dead(w.cpu))?.send(job).map_err(|_| dead(w.cpu))?;
             }
-            let job = Job { rgb: Arc::clone(&rgb), width, height, levels: part.to_vec() };
-            w.jobs.as_ref().ok_or_else(|| dead(w.cpu))?.send(job).map_err(|_| dead(w.cpu))?;
-            sent.push(true);
         }
         // Every reply is collected before the first error returns, so that
         // no worker's answer is left for the next frame.
         let mut out = Vec::new();
         let mut first_err = None;
-        for (w, &s) in self.workers.iter().zip(&sent) {
-            if s {
-                match w.replies.recv().map_err(|_| CascadeError::from(dead(w.cpu))).and_then(|r| r) {
-                    Ok(rects) => out.extend(rects),
-                    Err(e) => {
-                        first_err.get_or_insert(e);
-                    }
+        for (w, run) in self.workers.iter().zip(runs) {
+            if run.is_empty() {
+                continue;
+            }
+            match w.replies.recv().map_err(|_| CascadeError::from(dead(w.cpu))).and_then(|r| r) {
+                Ok((rects, ms)) => {
+                    out.extend(rects);
+                    self.costs.learn(run, ms);
+                }
+                Err(e) => {
+                    first_err.get_or_insert(e);
                 }
             }
         }
@@ -196,4 +247,45 @@ impl Drop for SplitCascade {
 
 fn dead(cpu: usize) -> GpuError {
     GpuError::Option { name: "CPU affinity", reason: format!("the detection worker on CPU {cpu} stopped") }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn level(scan: u32) -> ScaleLevel {
+        ScaleLevel {
+            scale: 1.0,
+            width: scan + 23,
+            height: scan + 23,
+            ystep: 1,
+            scan_width: scan,
+            scan_height: scan,
+            win_width: 24,
+            win_height: 24,
+            image_width: 640,
+            image_height: 480,
+        }
+    }
+
+    #[test]
+    fn costs_split_evenly_and_move_work_away_from_a_slow_run() {
+        // Eight levels of 100 windows each.
+        let levels: Vec<ScaleLevel> = (0..8).map(|_| level(10)).collect();
+        let mut costs = Costs::default();
+        let first = split_by_cost(&costs.estimate(&levels), 2);
+        assert_eq!(first, vec![0..4, 4..8]);
+        // The first run took three times as long a window: it gets fewer levels.
+        costs.learn(0..4, 30.0);
+        costs.learn(4..8, 10.0);
+        // Costs 30, 30, 30, 30, 10, 10, 10, 10: halves at 80, level 2 mostly below.
+        assert_eq!(split_by_cost(&costs.estimate(&levels), 2), vec![0..3, 3..8]);
+        // Other levels (another frame size) start over from windows.
+        let other: Vec<ScaleLevel> = (0..4).map(|_| level(20)).collect();
+        assert_eq!(split_by_cost(&costs.estimate(&other), 2), vec![0..2, 2..4]);
+        // More parts than levels: the extra runs are empty, all levels kept.
+        let runs = split_by_cost(&[1.0, 1.0], 4);
+        assert_eq!(runs.iter().map(|r| r.len()).sum::<usize>(), 2);
+        assert_eq!(runs.len(), 4);
+    }
 }
