@@ -50,3 +50,22 @@ pub fn shared_dir() -> Option<std::path::PathBuf> {
     eprintln!("SKIPPED: no ../shared test data beside the repository (set MARIONETTE_SHARED)");
     None
 }
+
+/// opencv-data's `haarcascade_frontalface_default.xml`, loaded. `None`
+/// (with a message) when opencv-data is not installed outside CI; under CI
+/// its absence, or a file that does not load, fails the test.
+#[expect(clippy::panic, reason = "a test helper: under CI the missing cascade must fail the test")]
+pub fn default_cascade() -> Option<crate::cascade::Cascade> {
+    let p = std::path::Path::new("/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml");
+    if !p.is_file() {
+        if std::env::var_os("CI").is_some() {
+            panic!("opencv-data must be installed under CI ({} is missing)", p.display());
+        }
+        eprintln!("SKIPPED: opencv-data not installed");
+        return None;
+    }
+    match crate::cascade::Cascade::from_file(p) {
+        Ok(c) => Some(c),
+        Err(e) => panic!("{}: {e}", p.display()),
+    }
+}

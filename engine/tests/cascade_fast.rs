@@ -14,13 +14,7 @@ use marionette_engine::cascade::tiles::IntegralSpace;
 use marionette_engine::testing::{shared_dir, test_gpu};
 
 fn cascade() -> Option<Cascade> {
-    let p = Path::new("/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml");
-    if !p.is_file() {
-        assert!(std::env::var_os("CI").is_none(), "opencv-data must be installed under CI");
-        eprintln!("SKIPPED: opencv-data not installed");
-        return None;
-    }
-    Some(Cascade::from_file(p).unwrap())
+    marionette_engine::testing::default_cascade()
 }
 
 /// The search region: the face grown by this much of its size on every side.

@@ -1,9 +1,6 @@
 //! A detection split between devices on single cores (`SplitCascade`)
 //! finds the candidates of one device, on the shared photos; its level
 //! split and its errors.
-#![expect(clippy::unwrap_used, reason = "test helpers outside #[test] fns unwrap too")]
-
-use std::path::Path;
 
 use marionette_engine::affinity::{allowed_cpus, pin_current_thread};
 use marionette_engine::cascade::split::{SplitCascade, split_levels};
@@ -11,13 +8,7 @@ use marionette_engine::cascade::{Cascade, DetectParams, gpu::GpuCascade, scale_l
 use marionette_engine::testing::{shared_dir, test_gpu};
 
 fn cascade() -> Option<Cascade> {
-    let p = Path::new("/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml");
-    if !p.is_file() {
-        assert!(std::env::var_os("CI").is_none(), "opencv-data must be installed under CI");
-        eprintln!("SKIPPED: opencv-data not installed");
-        return None;
-    }
-    Some(Cascade::from_file(p).unwrap())
+    marionette_engine::testing::default_cascade()
 }
 
 fn params() -> DetectParams {
