@@ -203,20 +203,24 @@ impl SplitCascade {
         let levels = scale_levels(&self.cascade, width, height, params)?;
         let runs = split_by_cost(&self.costs.estimate(&levels), self.workers.len());
         let rgb: Arc<[u8]> = Arc::from(rgb);
-        for (w, run) in self.workers.iter().zip(&runs) {
-            if !run.is_empty() {
-                let job = Job { rgb: Arc::clone(&rgb), width, height, levels: levels[run.clone()].to_vec() };
-                w.jobs.as_ref().ok_or_else(|| dead(w.cpu))?.send(job).map_err(|_| dead(w.cpu))?;
-            }
-        }
-        // Every reply is collected before the first error returns, so that
-        // no worker's answer is left for the next frame.
-        let mut out = Vec::new();
         let mut first_err = None;
+        let mut sent = Vec::with_capacity(runs.len());
         for (w, run) in self.workers.iter().zip(runs) {
             if run.is_empty() {
                 continue;
             }
+            let job = Job { rgb: Arc::clone(&rgb), width, height, levels: levels[run.clone()].to_vec() };
+            match w.jobs.as_ref().map(|jobs| jobs.send(job)) {
+                Some(Ok(())) => sent.push((w, run)),
+                _ => {
+                    first_err.get_or_insert(CascadeError::from(dead(w.cpu)));
+                }
+            }
+        }
+        // Every reply of a job sent is collected before an error returns,
+        // so that no worker's answer is left for the next frame.
+        let mut out = Vec::new();
+        for (w, run) in sent {
             match w.replies.recv().map_err(|_| CascadeError::from(dead(w.cpu))).and_then(|r| r) {
                 Ok((rects, ms)) => {
                     out.extend(rects);
