@@ -1,7 +1,8 @@
 //! Which CPU cores a thread may run on (Linux), for
-//! [`crate::cascade::split`]: a software adapter's driver threads inherit
-//! the affinity of the thread that creates the device, so a device made on a
-//! thread pinned to one core keeps all its threads there.
+//! [`crate::cascade::split`] and the CLI's `track --pin-cpu`: a software
+//! adapter's driver threads inherit the affinity of the thread that creates
+//! the device, so a device made on a thread pinned to one core keeps all its
+//! threads there (see the README's "One core or two").
 
 use crate::GpuError;
 

@@ -107,14 +107,14 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let tracker = Tracker::new(w, h, TrackerConfig::default());
+    // Pinned before the device is made: its driver threads inherit it.
+    if let Some(cpu) = args.pin_cpu {
+        marionette_engine::affinity::pin_current_thread(cpu)?;
+    }
     if args.cpu {
         let p = CpuPerception::new(face_finder(&args)?);
         drive(Pipeline { tracker, perception: p, projection }, &mut *source, &args, &spec)
     } else {
-        // Pinned before the device is made: its driver threads inherit it.
-        if let Some(cpu) = args.pin_cpu {
-            marionette_engine::affinity::pin_current_thread(cpu)?;
-        }
         let gpu = marionette_engine::Gpu::new()?;
         let p = GpuPerception::new(&gpu, w, h, face_finder(&args)?)?;
         drive(Pipeline { tracker, perception: p, projection }, &mut *source, &args, &spec)
