@@ -89,18 +89,20 @@ impl Perception for CountRegions<'_> {
     fn load(&mut self, frame: &marionette_host::Frame) -> Result<(), marionette_host::HostError> {
         self.inner.load(frame)
     }
-    fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, marionette_host::HostError> {
-        self.inner.faces(roi)
+    fn faces(&mut self, frame: &marionette_host::Frame, roi: Option<Rect>) -> Result<Vec<Rect>, marionette_host::HostError> {
+        self.inner.faces(frame, roi)
     }
     fn learn(&mut self, face: Rect) -> Result<(), marionette_host::HostError> {
         self.inner.learn(face)
     }
-    fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, marionette_host::HostError> {
+    fn measure(
+        &mut self,
+        request: &Request,
+        criteria: &Criteria,
+        next: Option<&marionette_host::Frame>,
+    ) -> Result<Measurement, marionette_host::HostError> {
         self.with_regions += usize::from(!request.region_list().is_empty());
-        self.inner.measure(request, criteria)
-    }
-    fn prefetch(&mut self, next: &marionette_host::Frame) -> Result<(), marionette_host::HostError> {
-        self.inner.prefetch(next)
+        self.inner.measure(request, criteria, next)
     }
 }
 

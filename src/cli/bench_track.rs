@@ -83,6 +83,14 @@ fn render(width: u32, height: u32) -> anyhow::Result<Vec<Frame>> {
     (start..start + RENDERED).map(|i| Ok(performer.render(i)?.0)).collect()
 }
 
+/// Which of `n` rendered frames the loop plays at step `k`: forwards, then
+/// backwards, and again.
+fn played(n: usize, k: usize) -> usize {
+    let period = (2 * n).saturating_sub(2).max(1);
+    let j = k % period;
+    if j < n { j } else { period - j }
+}
+
 /// Times `count` tracked frames after `warmup`.
 fn time_path(
     path: &'static str,
@@ -93,16 +101,13 @@ fn time_path(
 ) -> anyhow::Result<PathResult> {
     let (w, h) = (frames[0].width, frames[0].height);
     let mut tracker = Tracker::new(w, h, TrackerConfig::default());
-    let n = frames.len();
-    let period = 2 * n - 2;
     let dt = 1.0 / 30.0;
     let mut ms = Vec::with_capacity(count);
     let (mut all, mut first_ms) = (0, 0.0);
     for k in 0..warmup + count {
         // Forwards then backwards, on a clock that keeps running.
         let at = |k: usize| {
-            let j = k % period;
-            let mut frame = frames[if j < n { j } else { period - j }].clone();
+            let mut frame = frames[played(frames.len(), k)].clone();
             frame.index = k as u64;
             frame.timestamp = k as f64 * dt;
             frame
@@ -135,7 +140,7 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
         finder_name = faces.name();
         let mut gp = GpuPerception::new(gpu, w, h, faces)?;
         paths.push(time_path("gpu", &mut gp, &clip, warmup, frames).with_context(|| format!("GPU tracking at {w}x{h}"))?);
-        let gpu_parts = gp.profile(PROFILE_REPEATS).with_context(|| format!("profiling the GPU parts at {w}x{h}"))?;
+        let gpu_parts = gp.profile(&clip[played(clip.len(), (warmup + frames).saturating_sub(1))], PROFILE_REPEATS).with_context(|| format!("profiling the GPU parts at {w}x{h}"))?;
         let mut cp = CpuPerception::new(face_finder(None)?);
         paths.push(time_path("cpu-twins", &mut cp, &clip, warmup, frames).with_context(|| format!("CPU tracking at {w}x{h}"))?);
         results.push(SizeResult { width: w, height: h, paths, gpu_parts });

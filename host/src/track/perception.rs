@@ -131,7 +131,8 @@ impl Perception for CpuPerception {
         Ok(())
     }
 
-    fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+    fn faces(&mut self, _frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+        // The CPU twins keep the loaded frame (they need its pixels anyway).
         let (f, skin) = frame_and_skin(&self.frame, &mut self.skin, &self.skin_params)?;
         self.faces.find(f, skin, roi)
     }
@@ -143,7 +144,7 @@ impl Perception for CpuPerception {
         Ok(())
     }
 
-    fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError> {
+    fn measure(&mut self, request: &Request, criteria: &Criteria, _next: Option<&Frame>) -> Result<Measurement, HostError> {
         let f = self.frame()?;
         let model = self.model.as_ref().ok_or_else(|| HostError::Invalid("no colour model learnt yet".into()))?;
         let (w, h) = (f.width, f.height);
@@ -201,13 +202,14 @@ struct Slot {
     /// the width is not a multiple of 16 (else the back-projection tests
     /// the colour itself).
     raw: Option<SlotMask>,
-    /// The frame uploaded here (index and timestamp identify it).
-    frame: Option<Frame>,
+    /// The frame uploaded here: its index and timestamp (bits), which
+    /// identify it. The pixels are not kept on the host.
+    frame: Option<(u64, u64)>,
 }
 
 impl Slot {
     fn holds(&self, f: &Frame) -> bool {
-        self.frame.as_ref().is_some_and(|g| g.index == f.index && g.timestamp.to_bits() == f.timestamp.to_bits())
+        self.frame == Some((f.index, f.timestamp.to_bits()))
     }
 }
 
@@ -226,7 +228,8 @@ enum Projection {
 }
 
 /// The GPU path. Buffers are made for one frame size; two frames can be in
-/// flight (the one being measured and the next, see [`Perception::prefetch`]).
+/// flight (the one being measured and the next, which [`Perception::measure`]
+/// uploads while this one's kernels run).
 #[derive(Debug)]
 pub struct GpuPerception {
     gpu: Gpu,
@@ -237,8 +240,6 @@ pub struct GpuPerception {
     slots: [Slot; 2],
     /// The slot of the loaded frame.
     current: usize,
-    /// The next frame, uploaded once this frame's results are read back.
-    ahead: Option<Frame>,
     projector: BackProjector,
     prob: BackProjection,
     projection: Projection,
@@ -281,7 +282,6 @@ impl GpuPerception {
             skin_params,
             slots,
             current: 0,
-            ahead: None,
             projector: BackProjector::new(gpu, HistParams::default())?,
             prob: BackProjection::new(gpu, width, height)?,
             projection,
@@ -293,9 +293,9 @@ impl GpuPerception {
         })
     }
 
-    /// Uploads `frame` into slot `i` (which keeps it) and submits its raw
-    /// skin mask where the back-projection needs one.
-    fn upload(&mut self, i: usize, frame: Frame) -> Result<(), HostError> {
+    /// Uploads `frame` into slot `i` (which remembers which frame it holds)
+    /// and submits its raw skin mask where the back-projection needs one.
+    fn upload(&mut self, i: usize, frame: &Frame) -> Result<(), HostError> {
         if (frame.width, frame.height) != (self.width, self.height) {
             return Err(HostError::Invalid(format!(
                 "frame {} is {}x{}, the tracker was set up for {}x{}",
@@ -308,7 +308,7 @@ impl GpuPerception {
             raw.submit(&self.gpu, &self.skin)?;
         }
         slot.fresh = false;
-        slot.frame = Some(frame);
+        slot.frame = Some((frame.index, frame.timestamp.to_bits()));
         Ok(())
     }
 
@@ -365,13 +365,20 @@ impl GpuPerception {
     /// milliseconds of wall time)`, for profiling (on a software adapter the
     /// wall time is the kernels' time plus a submission). The skin mask with
     /// morphology runs only on the frames the face finder or the colour
-    /// model reads. Empty before the first measurement.
-    pub fn profile(&self, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
+    /// model reads; the upload is of `frame` (one of the frame size), into
+    /// the loaded frame's slot, so pass the loaded frame. Empty before the
+    /// first measurement.
+    pub fn profile(&self, frame: &Frame, repeats: usize) -> Result<Vec<(&'static str, f64)>, HostError> {
         let Some((request, criteria)) = self.last else { return Ok(Vec::new()) };
+        if (frame.width, frame.height) != (self.width, self.height) {
+            return Err(HostError::Invalid(format!(
+                "profiling with a {}x{} frame, the tracker was set up for {}x{}",
+                frame.width, frame.height, self.width, self.height
+            )));
+        }
         let jobs = GpuJobs::new(&request, &criteria);
         let gpu = &self.gpu;
         let slot = &self.slots[self.current];
-        let Some(frame) = slot.frame.as_ref() else { return Ok(Vec::new()) };
         type Part<'a> = (&'static str, Box<dyn Fn(&mut wgpu::CommandEncoder) -> Result<(), HostError> + 'a>);
         let record_skin = |masks: &'_ SlotMask, enc: &mut wgpu::CommandEncoder| -> Result<(), HostError> {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("skin"), timestamp_writes: None });
@@ -414,29 +421,24 @@ impl GpuPerception {
 impl Perception for GpuPerception {
     fn load(&mut self, frame: &Frame) -> Result<(), HostError> {
         self.skin_cpu = None;
-        self.ahead = None;
-        // Prefetched into the other slot while the last frame was measured?
+        // Sent ahead into the other slot while the last frame was measured?
         let other = 1 - self.current;
         if self.slots[other].holds(frame) {
             self.current = other;
             return Ok(());
         }
-        self.upload(self.current, frame.clone())
+        self.upload(self.current, frame)
     }
 
-    fn prefetch(&mut self, next: &Frame) -> Result<(), HostError> {
-        self.ahead = Some(next.clone());
-        Ok(())
-    }
-
-    fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+    fn faces(&mut self, frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+        if !self.slots[self.current].holds(frame) {
+            return Err(HostError::Invalid(format!("faces asked of frame {}, which is not the loaded one", frame.index)));
+        }
         if self.skin_cpu.is_none() {
             let gpu = self.gpu.clone();
             self.skin_cpu = Some(self.ensure_skin()?.read_mask(&gpu)?);
         }
-        let (Some(frame), Some(skin)) = (self.slots[self.current].frame.as_ref(), self.skin_cpu.as_ref()) else {
-            return Err(HostError::Invalid("no frame loaded".into()));
-        };
+        let skin = self.skin_cpu.as_deref().ok_or_else(|| HostError::Invalid("no skin mask".into()))?;
         self.faces.find(frame, skin, roi)
     }
 
@@ -447,7 +449,7 @@ impl Perception for GpuPerception {
         Ok(())
     }
 
-    fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError> {
+    fn measure(&mut self, request: &Request, criteria: &Criteria, next: Option<&Frame>) -> Result<Measurement, HostError> {
         self.last = Some((*request, *criteria));
         self.projector.set_regions(&request.region_list())?;
         let gpu = &self.gpu;
@@ -465,7 +467,7 @@ impl Perception for GpuPerception {
         // whose submission the read-backs below would wait for, it goes up
         // after them, while the host tracks this frame.
         let (gpu, early) = (gpu.clone(), matches!(self.projection, Projection::InPlace));
-        if early && let Some(next) = self.ahead.take() {
+        if early && let Some(next) = next {
             self.upload(1 - self.current, next)?;
         }
         let counts = self.cells.read(&gpu)?;
@@ -474,7 +476,7 @@ impl Perception for GpuPerception {
         let head = parts;
         let shape = self.cells.shape();
         let grid = Grid { cell: CELL, cols: shape.cols, rows: shape.rows, counts };
-        if let Some(next) = self.ahead.take() {
+        if !early && let Some(next) = next {
             self.upload(1 - self.current, next)?;
         }
         Ok(spread(request, head, hands, grid))

@@ -74,20 +74,19 @@ pub struct Measurement {
 /// The engine side of tracking: GPU ([`super::perception::GpuPerception`])
 /// or the CPU twins ([`super::perception::CpuPerception`]).
 pub trait Perception {
-    /// Loads a frame (on the GPU: its upload).
+    /// Loads a frame (on the GPU: its upload, unless `measure` sent it
+    /// ahead).
     fn load(&mut self, frame: &Frame) -> Result<(), HostError>;
-    /// Faces in the loaded frame, optionally only inside `roi`.
-    fn faces(&mut self, roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
+    /// Faces in the loaded frame, `frame` (passed again, so that a GPU
+    /// perception need not keep a copy of its pixels), optionally only
+    /// inside `roi`.
+    fn faces(&mut self, frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
     /// Learns the hue-saturation model from the face region, masked by skin.
     fn learn(&mut self, face: Rect) -> Result<(), HostError>;
-    /// Back-projects the loaded frame and runs the request.
-    fn measure(&mut self, request: &Request, criteria: &Criteria) -> Result<Measurement, HostError>;
-    /// The frame that will be loaded next, if known: a GPU perception
-    /// uploads it once this frame's results are back, while the host tracks
-    /// this frame (two frames in flight). By default nothing.
-    fn prefetch(&mut self, _next: &Frame) -> Result<(), HostError> {
-        Ok(())
-    }
+    /// Back-projects the loaded frame and runs the request. `next`, the
+    /// frame that will be loaded next if known: a GPU perception uploads it
+    /// while this frame's kernels run (two frames in flight).
+    fn measure(&mut self, request: &Request, criteria: &Criteria, next: Option<&Frame>) -> Result<Measurement, HostError>;
 }
 
 /// Tuning of the tracker.
@@ -477,7 +476,7 @@ impl Tracker {
     }
 
     /// [`Tracker::step`] knowing the frame after this one, which the
-    /// perception may start on early ([`Perception::prefetch`]); the track
+    /// perception may start on early (its upload, in [`Perception::measure`]); the track
     /// is the same.
     pub fn step_ahead(&mut self, p: &mut dyn Perception, frame: &Frame, next: Option<&Frame>) -> Result<TrackLine, HostError> {
         let dt = match self.last_t {
@@ -487,20 +486,17 @@ impl Tracker {
         self.last_t = Some(frame.timestamp);
         self.frames += 1;
         p.load(frame)?;
-        if let Some(n) = next {
-            p.prefetch(n)?;
-        }
 
         // The head: detect when missing or lost; re-detect now and then.
         let head_lost = self.head.as_ref().is_none_or(|h| h.state == PartState::Lost);
         if head_lost {
-            let faces = p.faces(None)?;
+            let faces = p.faces(frame, None)?;
             if let Some(f) = faces.iter().max_by_key(|f| f.width * f.height) {
                 self.start_head(p, *f)?;
                 self.hands = [None, None];
             }
         } else if self.config.redetect_every > 0 && self.frames.is_multiple_of(u64::from(self.config.redetect_every)) {
-            self.redetect(p)?;
+            self.redetect(p, frame)?;
         }
         let Some(_) = self.head else {
             return Ok(TrackLine { frame: frame.index, t: frame.timestamp, head: None, right_hand: None, left_hand: None, world: None, mcs: None });
@@ -536,7 +532,7 @@ impl Tracker {
             let grown = |w: Window| Window::new(w.x - mx, w.y - my, w.width + 2 * mx, w.height + 2 * my);
             request.regions = [request.head.map(grown), request.hands[0].map(grown), request.hands[1].map(grown)];
         }
-        let m = p.measure(&request, &self.config.criteria)?;
+        let m = p.measure(&request, &self.config.criteria, next)?;
         // The grid's skin blobs, once for the frame: merges, parting, acquisition.
         let grid_blobs = blobs(&m.grid, (m.grid.cell * m.grid.cell / 4).max(1));
 
@@ -571,13 +567,13 @@ impl Tracker {
         })
     }
 
-    fn redetect(&mut self, p: &mut dyn Perception) -> Result<(), HostError> {
+    fn redetect(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<(), HostError> {
         let (Some(fb), Some((fw, fh))) = (self.face_box(), self.face) else { return Ok(()) };
         let roi = Window::new(fb.x - fb.width, fb.y - fb.height, fb.width * 3, fb.height * 3).clip(self.width, self.height);
         if roi.is_empty() {
             return Ok(());
         }
-        let faces = p.faces(Some(roi))?;
+        let faces = p.faces(frame, Some(roi))?;
         let here = self.head.as_ref().map(|h| h.kf.position()).unwrap_or_default();
         let near = faces.iter().min_by(|a, b| {
             let da = (DVec2::from(a.center()) - here).length();
