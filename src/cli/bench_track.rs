@@ -6,8 +6,8 @@
 //!
 //! Frames come from the synthetic performer, rendered before timing starts
 //! and played forwards then backwards so the motion stays continuous. Two
-//! frames are in flight: the next frame is uploaded while the host tracks
-//! this one (`Tracker::step_ahead`); the rest waits, since each frame's
+//! frames are in flight: the next frame is uploaded while this one's
+//! kernels run (`Tracker::step_ahead`); the rest waits, since each frame's
 //! CAMshift windows come from the Kalman update of the frame before. Then
 //! each part of the GPU path (upload, back-projection with the skin test
 //! and the grid, CAMshift, and the skin mask with morphology that only the
