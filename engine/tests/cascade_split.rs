@@ -56,7 +56,7 @@ fn levels_split_into_contiguous_runs_of_about_the_same_windows() {
     let Some(c) = cascade() else { return };
     let levels = scale_levels(&c, 640, 480, &params()).unwrap();
     let windows = |ls: &[marionette_engine::cascade::ScaleLevel]| -> u64 {
-        ls.iter().map(|l| u64::from(l.scan_width.div_ceil(l.ystep)) * u64::from(l.scan_height.div_ceil(l.ystep))).sum()
+        ls.iter().map(|l| u64::from(l.grid().0) * u64::from(l.grid().1)).sum()
     };
     let total = windows(&levels);
     for parts in 1..=4 {

@@ -599,8 +599,7 @@ impl GpuCascade {
         let wh = |w: u32, h: u32| (w & 0xffff) | (h << 16);
         let (tiles, layer_tiles) = tile_layout(&self.cascade, levels);
         for ((l, o), lt) in levels.iter().zip(&offsets).zip(&layer_tiles) {
-            let cols = l.scan_width.div_ceil(l.ystep);
-            let nrows = l.scan_height.div_ceil(l.ystep);
+            let (cols, nrows) = l.grid();
             meta.extend([o.sum, o.sqsum, o.tilted, o.stride, cols, nrows, l.ystep, windows, rows]);
             meta.extend([l.scale.to_bits(), wh(l.win_width, l.win_height), wh(l.image_width, l.image_height)]);
             meta.extend([lt.first, lt.tiles_x, wh(lt.block.0, lt.block.1), l.height + 1]);

@@ -370,6 +370,14 @@ pub struct ScaleLevel {
     pub image_height: u32,
 }
 
+impl ScaleLevel {
+    /// The level's grid of window origins: (columns, rows) at its step.
+    pub fn grid(&self) -> (u32, u32) {
+        let step = self.ystep.max(1);
+        (self.scan_width.div_ceil(step), self.scan_height.div_ceil(step))
+    }
+}
+
 /// `cvRound` of a float or double: round half to even.
 fn round_i(v: f64) -> i64 {
     v.round_ties_even() as i64

@@ -27,8 +27,8 @@ use crate::{Gpu, GpuError, GpuOptions};
 
 /// Windows a level searches (its grid of origins).
 fn windows(l: &ScaleLevel) -> u64 {
-    let step = l.ystep.max(1);
-    u64::from(l.scan_width.div_ceil(step)) * u64::from(l.scan_height.div_ceil(step))
+    let (cols, rows) = l.grid();
+    u64::from(cols) * u64::from(rows)
 }
 
 /// `levels` cut into `parts` contiguous runs (some may be empty) of about

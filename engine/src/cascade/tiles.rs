@@ -347,7 +347,7 @@ pub fn tile_layout(c: &Cascade, levels: &[ScaleLevel]) -> (Vec<Tile>, Vec<LayerT
         let step = l.ystep.max(1);
         let block = |win: u32| ((TILE - 1).saturating_sub(win) / step + 1).max(1);
         let (bx, by) = (block(c.window.0), block(c.window.1));
-        let (cols, rows) = (l.scan_width.div_ceil(step), l.scan_height.div_ceil(step));
+        let (cols, rows) = l.grid();
         let lt = LayerTiles { first: tiles.len() as u32, tiles_x: cols.div_ceil(bx), block: (bx, by) };
         for r0 in (0..rows).step_by(by as usize) {
             for c0 in (0..cols).step_by(bx as usize) {
