@@ -74,6 +74,15 @@ pub struct Args {
     json: bool,
 }
 
+/// Where the cascade runs: one device, one device per CPU (`--cpus`), or
+/// the CPU twin (`--cpu`).
+#[expect(clippy::large_enum_variant, reason = "one value for the whole run, made once")]
+enum Detector {
+    Gpu(Gpu, GpuCascade),
+    Split(SplitCascade),
+    Cpu,
+}
+
 #[derive(serde::Serialize)]
 struct Line<'a> {
     image: &'a str,
@@ -95,20 +104,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     let gate = args.min_skin.or(args.fast.then_some(cascade::FAST_MIN_SKIN)).map(cascade::SkinGate::new).transpose()?;
     let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
-    let mut gpu_state: Option<(Gpu, GpuCascade)> = None;
-    let mut split: Option<SplitCascade> = None;
-    match (&args.cpus, args.cpu) {
+    let mut detector = match (&args.cpus, args.cpu) {
         (Some(_), true) => anyhow::bail!("--cpus splits the GPU detection; it does not go with --cpu"),
         (Some(_), false) if gate.is_some() => anyhow::bail!("--cpus does not go with the skin gate (--fast or --min-skin)"),
-        (Some(cpus), false) => split = Some(SplitCascade::new(&options, &c, cpus)?),
+        (Some(cpus), false) => Detector::Split(SplitCascade::new(&options, &c, cpus)?),
         (None, false) => {
             let gpu = Gpu::with_options(&options)?;
             let mut gc = GpuCascade::new(&gpu, &c)?;
             gc.set_skin_gate(&gpu, gate)?;
-            gpu_state = Some((gpu, gc));
+            Detector::Gpu(gpu, gc)
         }
-        (None, true) => {}
-    }
+        (None, true) => Detector::Cpu,
+    };
     let options = SourceOptions { size: args.size.as_deref().map(parse_size).transpose()?, fps: args.fps };
     for input in &args.inputs {
         let mut source = open_source(input, &options)?;
@@ -126,16 +133,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 let (w, h) = (region[2] as u32, region[3] as u32);
                 let rgb: std::borrow::Cow<'_, [u8]> =
                     if whole { (&frame.rgb[..]).into() } else { cascade::crop(&frame.rgb, fw, 3, region)?.into() };
-                let raw = match &mut gpu_state {
-                    _ if let Some(sc) = split.as_mut() => {
+                let raw = match &mut detector {
+                    Detector::Split(sc) => {
                         sc.detect_raw_rgb(&rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
                     }
-                    Some((gpu, gc)) => {
+                    Detector::Gpu(gpu, gc) => {
                         gc.detect_raw_rgb(gpu, &rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
                     }
-                    None if let Some(gate) = &gate => cascade::cpu::detect_raw_rgb_gated(&c, &rgb, w, h, &params, gate)
+                    Detector::Cpu if let Some(gate) = &gate => cascade::cpu::detect_raw_rgb_gated(&c, &rgb, w, h, &params, gate)
                         .with_context(|| format!("{input} frame {}", frame.index))?,
-                    None => {
+                    Detector::Cpu => {
                         let mut gray = vec![0u8; (w * h) as usize];
                         marionette_engine::pyramid::cpu::rgb_to_gray(&rgb, w, h, &mut gray)?;
                         cascade::cpu::detect_raw(&c, &gray, w, h, &params)
