@@ -539,6 +539,25 @@ mod haar {
         survivors: Vec<u32>,
     }
 
+    /// Runs `raw` (a detection's raw candidates) `warmup + frames` times,
+    /// each grouped as `detectMultiScale` groups them, and times the last
+    /// `frames` (detection and grouping): the last faces and the times (ms).
+    fn timed_faces(
+        args: &Args,
+        params: &DetectParams,
+        mut raw: impl FnMut() -> anyhow::Result<Vec<cascade::Rect>>,
+    ) -> anyhow::Result<(Vec<cascade::Rect>, Vec<f64>)> {
+        let (mut faces, mut ms) = (Vec::new(), Vec::with_capacity(args.frames));
+        for i in 0..args.warmup + args.frames {
+            let t = Instant::now();
+            faces = cascade::group_rectangles(&raw()?, params.min_neighbors, cascade::GROUP_EPS);
+            if i >= args.warmup {
+                ms.push(t.elapsed().as_secs_f64() * 1e3);
+            }
+        }
+        Ok((faces, ms))
+    }
+
     fn frame(args: &Args, w: u32, h: u32) -> anyhow::Result<(Vec<u8>, String)> {
         let default = marionette_engine::testing::shared_dir()
             .map(|d| d.join("faces/images/feat_multi_face.png"))
@@ -560,12 +579,12 @@ mod haar {
         let path = cascade::locate(None, cascade::DEFAULT_CASCADE)?;
         let c = Cascade::from_file(&path)?;
         let params = DetectParams { scale_factor: 1.1, min_neighbors: 3, min_size: (24, 24), max_size: None };
-        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
+        let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
+        let gpu = Gpu::with_options(&options)?;
         let mut gc = GpuCascade::new(&gpu, &c)?;
         // One device per core: where the adapter is the CPU, and has two.
         let cpus = marionette_engine::affinity::allowed_cpus();
         let mut split = if gpu.report().is_software() && cpus.len() >= 2 {
-            let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
             Some(cascade::split::SplitCascade::new(&options, &c, &cpus)?)
         } else {
             None
@@ -573,32 +592,10 @@ mod haar {
         let mut results = Vec::new();
         for &(w, h) in &sizes {
             let (rgb, name) = frame(args, w, h)?;
-            let detect = |gc: &mut GpuCascade| -> anyhow::Result<Vec<cascade::Rect>> {
-                let raw = gc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?;
-                Ok(cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS))
-            };
-            let mut faces = Vec::new();
-            for _ in 0..args.warmup {
-                faces = detect(&mut gc)?;
-            }
-            let mut ms = Vec::new();
-            for _ in 0..args.frames {
-                let t = Instant::now();
-                faces = detect(&mut gc)?;
-                ms.push(t.elapsed().as_secs_f64() * 1e3);
-            }
+            let (mut faces, mut ms) = timed_faces(args, &params, || Ok(gc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?))?;
             let split_result = match split.as_mut() {
                 Some(sc) => {
-                    let mut split_faces = Vec::new();
-                    let mut split_ms = Vec::new();
-                    for i in 0..args.warmup + args.frames {
-                        let t = Instant::now();
-                        let raw = sc.detect_raw_rgb(&rgb, w, h, &params)?;
-                        split_faces = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS);
-                        if i >= args.warmup {
-                            split_ms.push(t.elapsed().as_secs_f64() * 1e3);
-                        }
-                    }
+                    let (split_faces, mut split_ms) = timed_faces(args, &params, || Ok(sc.detect_raw_rgb(&rgb, w, h, &params)?))?;
                     if split_faces.len() != faces.len() {
                         anyhow::bail!("{w}x{h}: the split detection found {} faces, one device {}", split_faces.len(), faces.len());
                     }
@@ -622,16 +619,7 @@ mod haar {
             // The fast mode: a variance floor, then a region of interest.
             let fc = c.with_min_stddev(cascade::FAST_MIN_STDDEV)?;
             let mut fgc = GpuCascade::new(&gpu, &fc)?;
-            let mut fast_faces = Vec::new();
-            let mut fast_ms = Vec::new();
-            for i in 0..args.warmup + args.frames {
-                let t = Instant::now();
-                let raw = fgc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?;
-                fast_faces = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS);
-                if i >= args.warmup {
-                    fast_ms.push(t.elapsed().as_secs_f64() * 1e3);
-                }
-            }
+            let (fast_faces, mut fast_ms) = timed_faces(args, &params, || Ok(fgc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?))?;
             let mut fast_cpu_ms = Vec::new();
             for _ in 0..args.haar_cpu_frames {
                 let t = Instant::now();
@@ -643,33 +631,21 @@ mod haar {
             // The GPU's candidate order varies (atomic appends): pick the same face every run.
             faces.sort_unstable();
             let roi = faces.first().and_then(|f| cascade::search_region(*f, 1.0, w, h));
-            let (mut roi_ms, mut roi_faces) = (Vec::new(), 0);
-            if let Some(r) = roi {
-                let sub = cascade::crop(&rgb, w, 3, r)?;
-                for i in 0..args.warmup + args.frames {
-                    let t = Instant::now();
-                    let raw = gc.detect_raw_rgb(&gpu, &sub, r[2] as u32, r[3] as u32, &params)?;
-                    let mut found = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS);
-                    cascade::offset_rects(&mut found, r);
-                    roi_faces = found.len();
-                    if i >= args.warmup {
-                        roi_ms.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
+            let (roi_faces, mut roi_ms) = match roi {
+                Some(r) => {
+                    let sub = cascade::crop(&rgb, w, 3, r)?;
+                    let (found, ms) =
+                        timed_faces(args, &params, || Ok(gc.detect_raw_rgb(&gpu, &sub, r[2] as u32, r[3] as u32, &params)?))?;
+                    (found.len(), ms)
                 }
-            }
+                None => (0, Vec::new()),
+            };
             // The skin gate, alone and with the variance floor.
             let gate = cascade::SkinGate::new(cascade::FAST_MIN_SKIN)?;
             let gated = |cascade: &Cascade, gc: &mut GpuCascade| -> anyhow::Result<(usize, f64, Option<f64>)> {
                 gc.set_skin_gate(&gpu, Some(gate))?;
-                let (mut n, mut ms) = (0, Vec::new());
-                for i in 0..args.warmup + args.frames {
-                    let t = Instant::now();
-                    let raw = gc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?;
-                    n = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS).len();
-                    if i >= args.warmup {
-                        ms.push(t.elapsed().as_secs_f64() * 1e3);
-                    }
-                }
+                let (found, mut ms) = timed_faces(args, &params, || Ok(gc.detect_raw_rgb(&gpu, &rgb, w, h, &params)?))?;
+                let n = found.len();
                 gc.set_skin_gate(&gpu, None)?;
                 let mut cpu = Vec::new();
                 for _ in 0..args.haar_cpu_frames {
