@@ -24,8 +24,9 @@ pub fn allowed_cpus() -> Vec<usize> {
 /// in this process's mask, or not Linux).
 pub fn pin_current_thread(cpu: usize) -> Result<(), GpuError> {
     let bad = |reason: String| GpuError::Option { name: "CPU affinity", reason: format!("CPU {cpu}: {reason}") };
-    if !allowed_cpus().contains(&cpu) {
-        return Err(bad(format!("not among the CPUs this process may run on ({:?})", allowed_cpus())));
+    let allowed = allowed_cpus();
+    if !allowed.contains(&cpu) {
+        return Err(bad(format!("not among the CPUs this process may run on ({allowed:?})")));
     }
     #[cfg(target_os = "linux")]
     {
