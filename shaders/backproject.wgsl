@@ -157,9 +157,11 @@ fn byte_of(w: u32, k: u32) -> u32 {
 
 // Pixels 4q..4q+3 (all inside the frame) as one word of probabilities.
 fn project_four(q: u32) -> u32 {
-    let w0 = frame_word(3u * q);
-    let w1 = frame_word(3u * q + 1u);
-    let w2 = frame_word(3u * q + 2u);
+    return project_words(frame_word(3u * q), frame_word(3u * q + 1u), frame_word(3u * q + 2u));
+}
+
+// The 4 pixels of words w0 w1 w2 as one word of probabilities.
+fn project_words(w0: u32, w1: u32, w2: u32) -> u32 {
     // bytes: w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3
     return prob_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
         | (prob_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
@@ -365,13 +367,17 @@ fn skin_four(f0: u32, f1: u32, f2: u32, i: u32) -> u32 {
         | skin_bit((f2 >> 8u) & 0xffu, (f2 >> 16u) & 0xffu, f2 >> 24u, i + 3u);
 }
 
-// Skin bits of 16 pixels (three texels from texel t), from bit i.
-fn skin_sixteen(t: u32, i: u32) -> u32 {
-    let q0 = frame_quad(t);
-    let q1 = frame_quad(t + 1u);
-    let q2 = frame_quad(t + 2u);
+// Skin bits of the 16 pixels in texels q0 q1 q2, from bit i.
+fn skin_sixteen(q0: vec4<u32>, q1: vec4<u32>, q2: vec4<u32>, i: u32) -> u32 {
     return skin_four(q0.x, q0.y, q0.z, i) | skin_four(q0.w, q1.x, q1.y, i + 4u)
         | skin_four(q1.z, q1.w, q2.x, i + 8u) | skin_four(q2.y, q2.z, q2.w, i + 12u);
+}
+
+// Texel k (0..5) of a segment's six.
+fn pick_texel(k: u32, t0: vec4<u32>, t1: vec4<u32>, t2: vec4<u32>, t3: vec4<u32>, t4: vec4<u32>, t5: vec4<u32>) -> vec4<u32> {
+    let lo = select(select(t2, t1, k == 1u), t0, k == 0u);
+    let hi = select(select(t5, t4, k == 4u), t3, k == 3u);
+    return select(hi, lo, k < 3u);
 }
 
 // Invocation `id`'s segment (its row and first pixel) and whether it is the
@@ -406,17 +412,35 @@ fn back_project_skin_grid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_
     let x0 = seg.y;
     let keep = region_bits(x0, y);
     let first = y * params.width + x0;
-    // First texel: 3 * first bytes, a multiple of 16.
+    // The segment's six texels (its 96 bytes; the first at byte 3 * first, a
+    // multiple of 16), fetched once for the skin test and the projection.
+    // A 16-pixel segment reads three more that it does not use (a fetch past
+    // the texture reads 0).
     let t = (3u * first) >> 4u;
-    var rest = skin_sixteen(t, 0u);
+    let t0 = frame_quad(t);
+    let t1 = frame_quad(t + 1u);
+    let t2 = frame_quad(t + 2u);
+    let t3 = frame_quad(t + 3u);
+    let t4 = frame_quad(t + 4u);
+    let t5 = frame_quad(t + 5u);
+    var rest = skin_sixteen(t0, t1, t2, 0u);
     if x0 + 32u <= params.width {
-        rest |= skin_sixteen(t + 3u, 16u);
+        rest |= skin_sixteen(t3, t4, t5, 16u);
     }
     rest &= keep;
     let q0 = first / 4u;
     while rest != 0u {
         let g = next_group(&rest);
-        let v = project_four(q0 + g.x) & expand_nibble(g.y);
+        // Group g's 12 bytes are words 3g..3g+2 of the segment: from texel
+        // (3g) / 4 at word (3g) % 4, running into the next texel.
+        let j = 3u * g.x;
+        let a = pick_texel(j >> 2u, t0, t1, t2, t3, t4, t5);
+        let b = pick_texel(min((j >> 2u) + 1u, 5u), t0, t1, t2, t3, t4, t5);
+        let o = j & 3u;
+        let w0 = select(select(a.w, a.z, o == 2u), select(a.y, a.x, o == 0u), o < 2u);
+        let w1 = select(select(b.x, a.w, o == 2u), select(a.z, a.y, o == 0u), o < 2u);
+        let w2 = select(select(b.y, b.x, o == 2u), select(a.w, a.z, o == 0u), o < 2u);
+        let v = project_words(w0, w1, w2) & expand_nibble(g.y);
         prob[q0 + g.x] = v;
         let x = x0 + 4u * g.x;
         let n = grid_count(v, x, y);
