@@ -414,8 +414,8 @@ fn back_project_skin_grid(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_
     let first = y * params.width + x0;
     // The segment's six texels (its 96 bytes; the first at byte 3 * first, a
     // multiple of 16), fetched once for the skin test and the projection.
-    // A 16-pixel segment reads three more that it does not use (a fetch past
-    // the texture reads 0).
+    // A 16-pixel segment fetches three it does not use (WGSL keeps a fetch
+    // past the texture's end in bounds).
     let t = (3u * first) >> 4u;
     let t0 = frame_quad(t);
     let t1 = frame_quad(t + 1u);
