@@ -196,7 +196,7 @@ struct Report<'a> {
 /// on (its affinity: `taskset -c 0 marionette bench ...` shows 1), since on
 /// a software adapter they are the GPU.
 pub(super) fn adapter_line(r: &AdapterReport) -> String {
-    let cpus = std::thread::available_parallelism().map_or_else(|_| "?".to_owned(), |n| n.to_string());
+    let cpus = marionette_engine::affinity::allowed_cpus().len();
     format!("adapter: {} ({}, {}); CPUs available to this process: {cpus}", r.name, r.backend, r.device_type)
 }
 
