@@ -118,6 +118,9 @@ const H_WEIGHTS: u32 = 9u;     // COMPACT: the rect weights a record indexes (4 
 const COMPACT_WORDS: u32 = 6u; // gpu.rs COMPACT_WORDS
 
 const WG: u32 = 64u;
+// Lanes of a cooperative phase's workgroup, one window (tiles.rs COOP):
+// llvmpipe's SIMD width at 256 bits.
+const COOP: u32 = 8u;
 
 // CASCADE SHAPE BEGIN
 // What this shader evaluates: GpuCascade::new replaces these two lines
@@ -407,7 +410,8 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
     for (var si = first_stage; si < to; si++) {
         let st = st0 + (si - cw(H_STAGE_BASE)) * 4u;
         let first = cw(st);
-        let ntrees = cw(st + 1u);
+        // Compact records: the count of three-rect stumps in the high half.
+        let ntrees = cw(st + 1u) & 0xffffu;
         var sum = vec2<u32>(0u, 0u);
         if COMPACT {
             // gpu.rs `compact_stumps`: threshold, three rects, the left and
@@ -441,6 +445,46 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
         }
     }
     return to;
+}
+
+// One lane's share of compact stump stage si for one window: the leaves of
+// stumps lane, lane + COOP, lane + 2 COOP, ... summed. A cooperative phase
+// (engine/src/cascade/tiles.rs `tiled_source`) runs one window on COOP
+// lanes and adds their sums, so that no lane waits on another window. The
+// stage's stumps of two rects come first (gpu.rs `stage_words`): a loop of
+// their own skips the third rect's four reads, and +0.0 for it would leave
+// the sum as it is.
+fn coop_stage(l: Layer, base: i32, stride: i32, vnf: f32, si: u32, lane: u32) -> vec2<u32> {
+    let st = cw(H_STAGES) + (si - cw(H_STAGE_BASE)) * 4u;
+    let first = cw(st);
+    let n = cw(st + 1u);
+    let end = first + (n & 0xffffu);
+    let mid = end - (n >> 16u);
+    let sp0 = cw(H_STUMPS);
+    var sum = vec2<u32>(0u, 0u);
+    var t = first + lane;
+    for (; t < mid; t += COOP) {
+        let r = sp0 + t * COMPACT_WORDS;
+        var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
+        v = v + compact_rect(l, base, stride, cw(r + 2u));
+        let go_left = v * vnf < bitcast<f32>(cw(r));
+        sum = add64(sum, leaf_fixed(cw(r + select(5u, 4u, go_left))));
+    }
+    for (; t < end; t += COOP) {
+        let r = sp0 + t * COMPACT_WORDS;
+        var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
+        v = v + compact_rect(l, base, stride, cw(r + 2u));
+        v = v + compact_rect(l, base, stride, cw(r + 3u));
+        let go_left = v * vnf < bitcast<f32>(cw(r));
+        sum = add64(sum, leaf_fixed(cw(r + select(5u, 4u, go_left))));
+    }
+    return sum;
+}
+
+// Stage si's threshold in fixed point.
+fn stage_threshold(si: u32) -> vec2<u32> {
+    let st = cw(H_STAGES) + (si - cw(H_STAGE_BASE)) * 4u;
+    return vec2<u32>(cw(st + 2u), cw(st + 3u));
 }
 
 // STAGE EVAL END

@@ -31,6 +31,7 @@ fn every_specialised_cascade_shader_validates() {
             .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
     };
     let mut fitting = 0;
+    let mut cooperative = 0;
     for path in &files {
         let c = Cascade::from_file(path).unwrap();
         validate(path, &shader_source(&c).unwrap());
@@ -55,7 +56,8 @@ fn every_specialised_cascade_shader_validates() {
                 let flat: Vec<usize> = phases.iter().flatten().copied().collect();
                 assert_eq!(flat, (0..after.len()).collect::<Vec<_>>(), "{}", path.display());
                 assert!(phases.iter().all(|p| !p.is_empty() && p.len() <= budget));
-                let (src, bound) = tiled_source(&c, &shader_source(&c).unwrap(), after, &phases).unwrap();
+                let marionette_engine::cascade::tiles::TiledSource { src, bound, windows } =
+                    tiled_source(&c, &shader_source(&c).unwrap(), after, &phases).unwrap();
                 validate(path, &src);
                 // Haar stump cascades get their leading stages baked; a phase
                 // binds the uniform buffers of its other groups only.
@@ -66,11 +68,20 @@ fn every_specialised_cascade_shader_validates() {
                     let unbaked: Vec<usize> = p.iter().copied().filter(|&g| after[g].1 as usize > baked).collect();
                     assert_eq!(b, &unbaked, "{}", path.display());
                 }
+                // The default cascade's stages after the baked ones run
+                // cooperatively (one survivor a workgroup), so that the GPU
+                // parity tests (cascade_opencv.rs) cover that form.
+                assert_eq!(windows.len(), phases.len());
+                if path.ends_with("haarcascade_frontalface_default.xml") {
+                    assert_eq!(windows.last(), Some(&1), "{}: {windows:?}", path.display());
+                    cooperative += 1;
+                }
             }
         }
     }
     assert!(files.len() >= 5, "opencv-data's cascades ({})", files.len());
     assert!(fitting >= 5, "cascades that fit a tile: {fitting} of {}", files.len());
+    assert_eq!(cooperative, 2, "frontalface_default with both budgets");
     // The GPU parity tests (cascade_opencv.rs) run the compact records with
     // and without tilted features, and the general sections.
     let at = |name: &str| files.iter().find(|p| p.ends_with(name)).map(|p| Cascade::from_file(p).unwrap());

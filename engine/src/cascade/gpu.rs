@@ -20,7 +20,7 @@ use super::cpu::LayerImages;
 use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
 use super::tiles::{
-    IntegralSpace, TileGate, TiledInputs, TiledPipes, TiledPlan, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
+    IntegralSpace, TileGate, TiledInputs, TiledPipes, TiledPlan, TiledSource, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
 use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
@@ -112,11 +112,23 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
         });
     }
     w[8] = w.len() as u32;
+    let compact = compact_stumps(c);
+    // Whether tree t of a compact cascade is a stump of three rects.
+    let three = |t: &super::Tree| {
+        c.nodes.get(t.first_node as usize).and_then(|n| c.haar.get(n.feature as usize)).is_some_and(|f| f.weights[2] != 0.0)
+    };
     for (si, s) in stages.iter().enumerate() {
         let t = c.stage_threshold_fixed(from + si);
-        w.extend([s.first_tree - t0 as u32, s.ntrees, t as u32, (t >> 32) as u32]);
+        // Compact records: the stage's stumps of three rects counted in the
+        // high half (they come last, see below).
+        let n3 = if compact {
+            c.trees.get(s.first_tree as usize..(s.first_tree + s.ntrees) as usize).map_or(0, |ts| ts.iter().filter(|t| three(t)).count())
+        } else {
+            0
+        };
+        w.extend([s.first_tree - t0 as u32, s.ntrees | (n3 as u32) << 16, t as u32, (t >> 32) as u32]);
     }
-    if compact_stumps(c) {
+    if compact {
         // One record of COMPACT_WORDS a tree (see `compact_stumps`) in
         // place of the tree, node, leaf and feature sections, whose header
         // words 9..13 hold the weight table instead.
@@ -125,7 +137,15 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
             w[9 + k] = wt.to_bits();
         }
         w[15] = w.len() as u32;
-        for t in trees {
+        // Each stage's stumps of two rects first, then those of three: a
+        // cooperative phase (cascade.wgsl `coop_stage`) reads the third
+        // rect of the latter only. The stage sum is exact, so its order
+        // does not matter.
+        let ordered = stages.iter().flat_map(|s| {
+            let ts = c.trees.get(s.first_tree as usize..(s.first_tree + s.ntrees) as usize).unwrap_or_default();
+            ts.iter().filter(|t| !three(t)).chain(ts.iter().filter(|t| three(t)))
+        });
+        for t in ordered {
             // A loaded cascade's indices are valid (the parser checks them).
             let Some(n) = c.nodes.get(t.first_node as usize) else { continue };
             let Some(f) = c.haar.get(n.feature as usize) else { continue };
@@ -476,12 +496,13 @@ impl GpuCascade {
         }
         let groups = all_groups.split_off(1.min(all_groups.len()));
         let phases = tile_phases(groups.len(), phase_budget(gpu));
-        let (src, bound) = match space {
-            IntegralSpace::Storage => (shader_source(cascade)?, Vec::new()),
+        let tiled = match space {
+            IntegralSpace::Storage => TiledSource { src: shader_source(cascade)?, bound: Vec::new(), windows: Vec::new() },
             IntegralSpace::Tiles => tiled_source(cascade, &shader_source(cascade)?, &groups, &phases)?,
         };
+        let src = &tiled.src;
         let t = std::time::Instant::now();
-        let module = gpu.shader("cascade", &src)?;
+        let module = gpu.shader("cascade", src)?;
         let (storage, tiled) = match space {
             IntegralSpace::Storage => (
                 Some(StoragePipes {
@@ -492,7 +513,7 @@ impl GpuCascade {
                 }),
                 None,
             ),
-            IntegralSpace::Tiles => (None, Some(TiledPipes::new(gpu, &module, phases, bound)?)),
+            IntegralSpace::Tiles => (None, Some(TiledPipes::new(gpu, &module, phases, tiled.bound, &tiled.windows)?)),
         };
         let words = all_groups
             .iter()
