@@ -19,8 +19,8 @@
 //! baked runs cooperatively ([`coop_phase`]): a workgroup of [`COOP`] lanes
 //! takes one survivor, deals each stage's stumps out to its lanes and adds
 //! their sums, so that a lane no longer runs on for a window of its SIMD
-//! row that is still alive (stages 8-24 of the default cascade at 640x480:
-//! 50 -> 29 ms). The variance test reads its four squared-sum words
+//! row that is still alive (stages 8-24 of the default cascade at 640x480
+//! on one core: 52 -> 30 ms). The variance test reads its four squared-sum words
 //! from the storage buffer. The arithmetic is the storage path's, so the
 //! candidates are identical (tested against the CPU twin).
 //!
