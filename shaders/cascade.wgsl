@@ -342,6 +342,21 @@ fn compact_rect(l: Layer, base: i32, stride: i32, packed: u32) -> f32 {
     return bitcast<f32>(wt) * f32(bitcast<i32>(s));
 }
 
+// The leaf of compact stump record r (gpu.rs `compact_stumps`: threshold,
+// three rects, the left and right leaves as f32) for the window, in fixed
+// point: one gathered read a word, and one for the leaf taken. `three`
+// (a constant at every call) reads the third rect; without it a stump of
+// two rects gives the same value, its empty third rect adding +0.0.
+fn compact_leaf(l: Layer, base: i32, stride: i32, vnf: f32, r: u32, three: bool) -> vec2<u32> {
+    var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
+    v = v + compact_rect(l, base, stride, cw(r + 2u));
+    if three {
+        v = v + compact_rect(l, base, stride, cw(r + 3u));
+    }
+    let go_left = v * vnf < bitcast<f32>(cw(r));
+    return leaf_fixed(cw(r + select(5u, 4u, go_left)));
+}
+
 // Rect r of Haar feature record f: its weight times its sum.
 fn haar_rect(l: Layer, base: i32, stride: i32, f: u32, r: u32) -> f32 {
     let wt = bitcast<f32>(cw(f + 12u + r));
@@ -414,17 +429,10 @@ fn eval_stages(l: Layer, base: i32, stride: i32, vnf: f32, first_stage: u32, to:
         let ntrees = cw(st + 1u) & 0xffffu;
         var sum = vec2<u32>(0u, 0u);
         if COMPACT {
-            // gpu.rs `compact_stumps`: threshold, three rects, the left and
-            // right leaves as f32; one gathered read each, and one for the
-            // leaf taken.
+            // One compact stump record a tree (compact_leaf).
             let sp0 = cw(H_STUMPS);
             for (var t = first; t < first + ntrees; t++) {
-                let r = sp0 + t * COMPACT_WORDS;
-                var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
-                v = v + compact_rect(l, base, stride, cw(r + 2u));
-                v = v + compact_rect(l, base, stride, cw(r + 3u));
-                let go_left = v * vnf < bitcast<f32>(cw(r));
-                sum = add64(sum, leaf_fixed(cw(r + select(5u, 4u, go_left))));
+                sum = add64(sum, compact_leaf(l, base, stride, vnf, sp0 + t * COMPACT_WORDS, true));
             }
         }
         for (var t = first; t < first + select(ntrees, 0u, COMPACT); t++) {
@@ -464,19 +472,10 @@ fn coop_stage(l: Layer, base: i32, stride: i32, vnf: f32, si: u32, lane: u32) ->
     var sum = vec2<u32>(0u, 0u);
     var t = first + lane;
     for (; t < mid; t += COOP) {
-        let r = sp0 + t * COMPACT_WORDS;
-        var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
-        v = v + compact_rect(l, base, stride, cw(r + 2u));
-        let go_left = v * vnf < bitcast<f32>(cw(r));
-        sum = add64(sum, leaf_fixed(cw(r + select(5u, 4u, go_left))));
+        sum = add64(sum, compact_leaf(l, base, stride, vnf, sp0 + t * COMPACT_WORDS, false));
     }
     for (; t < end; t += COOP) {
-        let r = sp0 + t * COMPACT_WORDS;
-        var v = 0.0 + compact_rect(l, base, stride, cw(r + 1u));
-        v = v + compact_rect(l, base, stride, cw(r + 2u));
-        v = v + compact_rect(l, base, stride, cw(r + 3u));
-        let go_left = v * vnf < bitcast<f32>(cw(r));
-        sum = add64(sum, leaf_fixed(cw(r + select(5u, 4u, go_left))));
+        sum = add64(sum, compact_leaf(l, base, stride, vnf, sp0 + t * COMPACT_WORDS, true));
     }
     return sum;
 }

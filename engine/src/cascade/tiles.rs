@@ -325,7 +325,7 @@ pub fn tiled_source(
             PHASE_BINDING + j as u32
         );
         let mut copy = block.replace("cw(", &format!("cw_{j}("));
-        for f in ["compact_rect", "haar_rect", "haar_value", "lbp_code", "node_step", "eval_stages", "coop_stage", "stage_threshold"] {
+        for f in ["compact_rect", "haar_rect", "haar_value", "lbp_code", "node_step", "eval_stages", "coop_stage", "stage_threshold", "compact_leaf"] {
             copy = copy.replace(&format!("{f}("), &format!("{f}_{j}("));
         }
         copies.push_str(&copy);
