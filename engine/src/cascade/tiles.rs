@@ -446,8 +446,9 @@ pub(super) struct TiledPipes {
 pub(super) struct TilePhase {
     /// `tile_phase_P`.
     pub pipeline: wgpu::ComputePipeline,
-    /// Its workgroup size ([`phase_workgroup`]).
-    pub workgroup: u32,
+    /// The survivors a workgroup takes ([`TiledSource::windows`]): its
+    /// workgroup size, or 1 for a cooperative phase.
+    pub per_group: u32,
     /// The stage groups it runs.
     pub groups: Vec<usize>,
     /// Those whose uniform buffers it binds (the others are baked).
@@ -528,8 +529,8 @@ impl TiledPipes {
                     let mut slots = PHASE.to_vec();
                     slots.extend((0..bound.len() as u32).map(|j| (PHASE_BINDING + j, Uniform)));
                     let pipeline = pipeline(gpu, module, &format!("tile_phase_{p}"), &slots)?;
-                    let workgroup = windows.get(p).copied().unwrap_or_else(|| phase_workgroup(p));
-                    Ok(TilePhase { pipeline, workgroup, groups, bound })
+                    let per_group = windows.get(p).copied().unwrap_or_else(|| phase_workgroup(p));
+                    Ok(TilePhase { pipeline, per_group, groups, bound })
                 })
                 .collect::<Result<_, GpuError>>()?,
         })
@@ -604,13 +605,13 @@ pub(super) struct TiledInputs<'a> {
 }
 
 /// One direct dispatch per tile over its list of `counts[t]` entries, in
-/// workgroups of `workgroup` (the pipeline already set); tiles with an
-/// empty list are skipped.
-fn dispatch_lists(pass: &mut wgpu::ComputePass<'_>, per_tile: &[wgpu::BindGroup], counts: &[u32], workgroup: u32) {
+/// workgroups that take `per_group` entries each (the pipeline already
+/// set); tiles with an empty list are skipped.
+fn dispatch_lists(pass: &mut wgpu::ComputePass<'_>, per_tile: &[wgpu::BindGroup], counts: &[u32], per_group: u32) {
     for (bg, &n) in per_tile.iter().zip(counts) {
         if n > 0 {
             pass.set_bind_group(0, bg, &[]);
-            pass.dispatch_workgroups(n.div_ceil(workgroup), 1, 1);
+            pass.dispatch_workgroups(n.div_ceil(per_group), 1, 1);
         }
     }
 }
@@ -898,7 +899,7 @@ impl TiledPlan {
     pub fn record_phase(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes, p: usize, counts: &[u32]) {
         let (Some(per_tile), Some(phase)) = (self.phase_bgs.get(p), pipes.phases.get(p)) else { return };
         pass.set_pipeline(&phase.pipeline);
-        dispatch_lists(pass, per_tile, counts, phase.workgroup);
+        dispatch_lists(pass, per_tile, counts, phase.per_group);
     }
 
     /// Copies counters `first .. first + n_tiles` (phase p's input counts
