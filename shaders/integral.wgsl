@@ -3,7 +3,9 @@
 // u32 with wrapping arithmetic (exact modulo 2^32; see engine/src/integral.rs).
 //
 // CPU twin: engine/src/integral/cpu.rs, pass for pass:
-//   rows         prefix sums of each row (I and I^2), one row down;
+//   rows         prefix sums of each row (I and I^2), one row down: on the
+//                GPU fused with the resize (shaders/pyramid.wgsl resize_rows),
+//                so that the resized images are never stored;
 //   tilted_anti  A[Y][X] = sum_{y<Y} P_y[min(X + Y - 1 - y, w)] along anti-diagonals;
 //   tilted_main  tilted = A - B, B[Y][X] = sum_{y<Y} P_y[max(X - Y + y, 0)];
 //   columns      column prefix sums turn row prefixes into the integral.
@@ -14,8 +16,8 @@
 struct Level {
     width: u32,
     height: u32,
-    img_word: u32,
-    img_word_end: u32,
+    _pad0: u32,
+    _pad1: u32,
     sum_off: u32,
     tap_off: u32,
     row_start: u32,
@@ -42,22 +44,9 @@ struct Params {
 @group(0) @binding(0) var<uniform> params: Params;
 // A uniform buffer, as in pyramid.wgsl (at most 255 levels).
 @group(0) @binding(1) var<uniform> table: array<Level, 255>;
-@group(0) @binding(2) var<storage, read> levels: array<u32>;
 // Every level's sum, squared sum and tilted tables, at the level's
 // sum_off / sq_off / tilt_off (the cascade's packed integral buffer).
 @group(0) @binding(3) var<storage, read_write> ii: array<u32>;
-
-
-var<workgroup> part_s: array<u32, 256>;
-var<workgroup> part_q: array<u32, 256>;
-
-fn level_of_row(r: u32) -> u32 {
-    var l = 0u;
-    while (l + 1u < params.n_levels && r >= table[l + 1u].row_start) {
-        l++;
-    }
-    return l;
-}
 
 fn level_of_col(c: u32) -> u32 {
     var l = 0u;
@@ -77,55 +66,6 @@ fn level_of_diag(d: u32) -> u32 {
 
 fn flat_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * 64u;
-}
-
-// One invocation per table row (h + 1 per level), walking along it: row 0
-// of a level is zeros, row Y + 1 gets the prefix sums of image row Y. (A
-// sequential walk per row: every row is independent, there are thousands of
-// them, and a software adapter runs it without workgroup barriers.)
-@compute @workgroup_size(64)
-fn rows(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let r = flat_index(gid, nwg);
-    if (r >= params.rows) {
-        return;
-    }
-    let lv = table[level_of_row(r)];
-    let w = lv.width;
-    let y = r - lv.row_start;
-    let so = lv.sum_off + y * (w + 1u);
-    let qo = lv.sq_off + y * (w + 1u);
-    ii[so] = 0u;
-    ii[qo] = 0u;
-    if (y == 0u) {
-        for (var x = 1u; x <= w; x++) {
-            ii[so + x] = 0u;
-            ii[qo + x] = 0u;
-        }
-        return;
-    }
-    // The row's bytes four at a time from a funnel of two words: one read
-    // of `levels` per 4 pixels (each a per-lane loop on llvmpipe).
-    let b0 = lv.img_word * 4u + (y - 1u) * w;
-    let sh = (b0 & 3u) * 8u;
-    var k = b0 >> 2u;
-    var a0 = levels[k];
-    var acc_s = 0u;
-    var acc_q = 0u;
-    for (var x = 0u; x < w; x += 4u) {
-        let a1 = levels[k + 1u];
-        let f = select((a0 >> sh) | (a1 << (32u - sh)), a0, sh == 0u);
-        for (var j = 0u; j < 4u; j++) {
-            if x + j < w {
-                let v = (f >> (8u * j)) & 0xffu;
-                acc_s += v;
-                acc_q += v * v;
-                ii[so + x + j + 1u] = acc_s;
-                ii[qo + x + j + 1u] = acc_q;
-            }
-        }
-        a0 = a1;
-        k += 1u;
-    }
 }
 
 // One invocation per anti-diagonal c = X + Y of a level (w + h + 1 of them),

@@ -1,19 +1,21 @@
 // The scale pyramid of detectMultiScale: OpenCV's 8-bit RGB -> gray, then
 // OpenCV's bit-exact linear resize (INTER_LINEAR_EXACT) of the gray image to
-// every level, all levels in one dispatch.
+// every level fused with the rows pass of the level's integral images (the
+// prefix sums of each resized row, squared too), all levels in one dispatch
+// (two: see resize_rows_wide). The resized images are never stored.
 //
-// CPU twin: engine/src/pyramid/cpu.rs (`gray_pixel`, `resize_linear_exact`).
-// Images are bytes packed 4 to a u32 word, row-major without row padding;
-// byte i of an image is (words[i / 4] >> (8 * (i % 4))) & 0xff. Each level's
-// image starts on a word boundary of `levels`.
+// CPU twins: engine/src/pyramid/cpu.rs (`gray_pixel`, `resize_linear_exact`)
+// and the rows pass of engine/src/integral/cpu.rs. The gray image is bytes
+// packed 4 to a u32 word, 16 to an Rgba32Uint texel, row-major without row
+// padding: byte i is (texel(i / 16)[(i / 4) % 4] >> (8 * (i % 4))) & 0xff.
 
 // One pyramid level; the same layout as `LevelGpu` in engine/src/pyramid.rs.
 struct Level {
     width: u32,
     height: u32,
-    // First word of the level's image in `levels`, and one past its last.
-    img_word: u32,
-    img_word_end: u32,
+    // Unused (the resized images are not stored).
+    _pad0: u32,
+    _pad1: u32,
     // First word of the level's (w + 1) x (h + 1) sum table in the integral
     // buffer (sq_off and tilt_off below: its squared and tilted tables).
     sum_off: u32,
@@ -39,8 +41,13 @@ struct Params {
     width: u32,
     height: u32,
     n_levels: u32,
-    // Words in `levels` (all levels' images).
-    level_words: u32,
+    // Integral table rows of all levels (h + 1 each), and of the leading
+    // levels resize_rows_wide takes (the rest: resize_rows_narrow).
+    rows: u32,
+    wide_rows: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 // OpenCV 4's COLOR_RGB2GRAY weights for 8-bit (RY15, GY15, BY15).
@@ -66,22 +73,18 @@ fn frame_quad(t: u32) -> vec4<u32> {
     return textureLoad(frame, vec2<u32>(t & ((1u << FRAME_ROW_LOG2) - 1u), t >> FRAME_ROW_LOG2), 0);
 }
 
-fn frame_word(i: u32) -> u32 {
-    let q = frame_quad(i >> 2u);
-    let c = i & 3u;
-    return select(select(q.x, q.y, c == 1u), select(q.z, q.w, c == 3u), c >= 2u);
-}
-// The gray frame, word w (pixels 4w .. 4w + 3) at texel (w % 2^GRAY_ROW_LOG2,
-// w / 2^GRAY_ROW_LOG2) of an R32Uint texture (engine/src/pyramid.rs
-// GRAY_ROW_LOG2): written by to_gray as a storage texture, read by resize as
-// a sampled one (on llvmpipe a texel fetch costs about a third of a storage
-// load, and resize reads four gray bytes an output pixel).
-@group(0) @binding(2) var gray_out: texture_storage_2d<r32uint, write>;
+// The gray frame, texel t (pixels 16t .. 16t + 15) at (t % 2^GRAY_ROW_LOG2,
+// t / 2^GRAY_ROW_LOG2) of an Rgba32Uint texture (engine/src/pyramid.rs
+// GRAY_ROW_LOG2), one texel past the last pixel allocated: written by to_gray
+// as a storage texture, read by resize_rows as a sampled one (on llvmpipe a
+// texel fetch costs less than a storage word, and a whole texel about as
+// much as one word of it).
+@group(0) @binding(2) var gray_out: texture_storage_2d<rgba32uint, write>;
 @group(0) @binding(7) var gray: texture_2d<u32>;
 const GRAY_ROW_LOG2: u32 = 11u;
 
-fn gray_texel(w: u32) -> vec2<u32> {
-    return vec2<u32>(w & ((1u << GRAY_ROW_LOG2) - 1u), w >> GRAY_ROW_LOG2);
+fn gray_texel(t: u32) -> vec2<u32> {
+    return vec2<u32>(t & ((1u << GRAY_ROW_LOG2) - 1u), t >> GRAY_ROW_LOG2);
 }
 // A uniform buffer (at most 255 levels, engine/src/pyramid.rs pads it): on
 // llvmpipe a uniform read is a gather, a storage read a per-lane loop.
@@ -102,7 +105,10 @@ fn ytap(i: u32) -> u32 {
     return ytaps[i];
 }
 // TAPS END
-@group(0) @binding(5) var<storage, read_write> levels: array<u32>;
+// Every level's integral tables (the cascade's packed buffer): resize_rows
+// writes the row prefixes of the sum and the squared sum at the level's
+// sum_off / sq_off, integral.wgsl's later passes finish them.
+@group(0) @binding(8) var<storage, read_write> ii: array<u32>;
 
 const WG: u32 = 256u;
 
@@ -118,92 +124,154 @@ fn gray_of(r: u32, g: u32, b: u32) -> u32 {
     return (r * GRAY_R + g * GRAY_G + b * GRAY_B + (1u << (GRAY_SHIFT - 1u))) >> GRAY_SHIFT;
 }
 
-// One invocation per gray word: pixels 4i .. 4i + 3, the 12 RGB bytes of
-// frame words 3i .. 3i + 2 (the stream is padded to whole texels).
+// Four gray pixels from three words of RGB bytes:
+// w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3.
+fn gray4(w0: u32, w1: u32, w2: u32) -> u32 {
+    return gray_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
+        | (gray_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
+        | (gray_of(byte_of(w1, 2u), byte_of(w1, 3u), byte_of(w2, 0u)) << 16u)
+        | (gray_of(byte_of(w2, 1u), byte_of(w2, 2u), byte_of(w2, 3u)) << 24u);
+}
+
+// The mask of the pixels of word k of gray texel i that lie in the frame
+// (n pixels): zero past the end.
+fn valid_mask(n: u32, i: u32, k: u32) -> u32 {
+    let first = 16u * i + 4u * k;
+    let valid = select(min(n - first, 4u), 0u, first >= n);
+    return select(0xffffffffu, (1u << (8u * valid)) - 1u, valid < 4u);
+}
+
+// One invocation per gray texel: pixels 16i .. 16i + 15, the 48 RGB bytes of
+// frame texels 3i .. 3i + 2 (the stream is padded to whole texels).
 @compute @workgroup_size(256)
 fn to_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = flat_index(gid, nwg);
     let n = params.width * params.height;
-    if (i * 4u >= n) {
+    if (i * 16u >= n) {
         return;
     }
-    // bytes: w0 = r0 g0 b0 r1, w1 = g1 b1 r2 g2, w2 = b2 r3 g3 b3
-    let w0 = frame_word(3u * i);
-    let w1 = frame_word(3u * i + 1u);
-    let w2 = frame_word(3u * i + 2u);
-    var word = gray_of(byte_of(w0, 0u), byte_of(w0, 1u), byte_of(w0, 2u))
-        | (gray_of(byte_of(w0, 3u), byte_of(w1, 0u), byte_of(w1, 1u)) << 8u)
-        | (gray_of(byte_of(w1, 2u), byte_of(w1, 3u), byte_of(w2, 0u)) << 16u)
-        | (gray_of(byte_of(w2, 1u), byte_of(w2, 2u), byte_of(w2, 3u)) << 24u);
-    // The last word of a frame whose pixel count is not a multiple of 4: zero past the end.
-    let valid = min(n - 4u * i, 4u);
-    word &= select(0xffffffffu, (1u << (8u * valid)) - 1u, valid < 4u);
-    textureStore(gray_out, gray_texel(i), vec4<u32>(word, 0u, 0u, 0u));
+    let a = frame_quad(3u * i);
+    let b = frame_quad(3u * i + 1u);
+    let c = frame_quad(3u * i + 2u);
+    let q = vec4<u32>(gray4(a.x, a.y, a.z), gray4(a.w, b.x, b.y), gray4(b.z, b.w, c.x), gray4(c.y, c.z, c.w));
+    let m = vec4<u32>(valid_mask(n, i, 0u), valid_mask(n, i, 1u), valid_mask(n, i, 2u), valid_mask(n, i, 3u));
+    textureStore(gray_out, gray_texel(i), q & m);
 }
 
-fn gray_byte(i: u32) -> u32 {
-    return (textureLoad(gray, gray_texel(i >> 2u), 0).x >> (8u * (i & 3u))) & 0xffu;
+fn gray_quad(t: u32) -> vec4<u32> {
+    return textureLoad(gray, gray_texel(t), 0);
 }
 
-// Horizontal pass of source row `r` at tap `t`, in 8.8 fixed point.
-fn h_sample(r: u32, t: u32) -> u32 {
-    // Straight-line for every kind of tap (llvmpipe runs both sides of a
-    // branch): First is offset 0 and Last its offset, both with c1 = 0, so
-    // the second read is weighted 0 (and clamped into the row).
-    let base = r * params.width;
-    let kind = t >> 25u;
-    let off = select(t & 0xffffu, 0u, kind == TAP_FIRST);
-    let c1 = select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP);
-    let off1 = min(off + 1u, params.width - 1u);
-    return (ONE - c1) * gray_byte(base + off) + c1 * gray_byte(base + off1);
+// Byte i (0..31) of the 32 bytes of two consecutive gray texels lo, hi.
+fn byte_at(lo: vec4<u32>, hi: vec4<u32>, i: u32) -> u32 {
+    let q = select(lo, hi, i >= 16u);
+    let k = (i >> 2u) & 3u;
+    let w = select(select(q.x, q.y, k == 1u), select(q.z, q.w, k == 3u), k >= 2u);
+    return (w >> (8u * (i & 3u))) & 0xffu;
 }
 
-fn resize_pixel(xt: u32, yt: u32) -> u32 {
-    // The same for the vertical tap: a First or Last row alone has c1 = 0,
-    // and (h * ONE + 2^15) >> 16 = (h + 2^7) >> 8 is its rounding.
-    let kind = yt >> 25u;
-    let lerp = kind == TAP_LERP;
-    let r0 = select(select(0u, params.height - 1u, kind == TAP_LAST), yt & 0xffffu, lerp);
-    let c1 = select(0u, (yt >> 16u) & 0x1ffu, lerp);
-    let r1 = min(r0 + 1u, params.height - 1u);
-    let acc = h_sample(r0, xt) * (ONE - c1) + h_sample(r1, xt) * c1;
-    return min((acc + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
-}
-
-// One invocation per word of `levels`: 4 pixels of one level.
-@compute @workgroup_size(256)
-fn resize(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let g = flat_index(gid, nwg);
-    if (g >= params.level_words) {
-        return;
-    }
-    // The first level whose words end after g (binary search: the levels'
-    // words are in order).
+// The level of integral table row r: the last level whose rows start at or
+// before r (binary search; the levels' rows are in order).
+fn level_of_row(r: u32) -> u32 {
     var lo = 0u;
     var hi = params.n_levels - 1u;
     while lo < hi {
-        let mid = (lo + hi) / 2u;
-        let after = g >= table[mid].img_word_end;
-        lo = select(lo, mid + 1u, after);
-        hi = select(mid, hi, after);
+        let mid = (lo + hi + 1u) / 2u;
+        let at = r >= table[mid].row_start;
+        lo = select(lo, mid, at);
+        hi = select(mid - 1u, hi, at);
     }
-    let lv = table[lo];
-    let n = lv.width * lv.height;
-    var word = 0u;
-    // Pixel p's column and row: one division a word, then steps (llvmpipe
-    // splits a vector integer division into a division per lane).
-    let p0 = (g - lv.img_word) * 4u;
-    var y = p0 / lv.width;
-    var x = p0 - y * lv.width;
-    for (var k = 0u; k < 4u; k++) {
-        if (p0 + k < n) {
-            let xt = xtap(lv.tap_off + x);
-            let yt = ytap(lv.ytap_off + y);
-            word |= resize_pixel(xt, yt) << (8u * k);
+    return lo;
+}
+
+// Table row r of its level, `chunk` output pixels at a time: row 0 is zeros,
+// row Y + 1 the prefix sums of resized row Y. For each chunk the two source
+// rows' samples come from two texels each, fetched once: those from the
+// chunk's first sample on (engine/src/pyramid.rs `chunk_fits` checks on the
+// host that a chunk's samples span at most 17 bytes, so that they lie in
+// the 32 bytes fetched; a tap without a second sample weights its dummy
+// second byte 0).
+fn resize_row(r: u32, chunk: u32) {
+    let lv = table[level_of_row(r)];
+    let w = lv.width;
+    let y = r - lv.row_start;
+    let so = lv.sum_off + y * (w + 1u);
+    let qo = lv.sq_off + y * (w + 1u);
+    ii[so] = 0u;
+    ii[qo] = 0u;
+    if (y == 0u) {
+        for (var x = 1u; x <= w; x++) {
+            ii[so + x] = 0u;
+            ii[qo + x] = 0u;
         }
-        let wrap = x + 1u == lv.width;
-        x = select(x + 1u, 0u, wrap);
-        y = select(y, y + 1u, wrap);
+        return;
     }
-    levels[g] = word;
+    // The vertical tap of resized row y - 1 (resize_linear_exact's): a First
+    // or Last row alone has c1 = 0, and (h * ONE + 2^15) >> 16 = (h + 2^7) >> 8
+    // is its rounding.
+    let yt = ytap(lv.ytap_off + y - 1u);
+    let ykind = yt >> 25u;
+    let ylerp = ykind == TAP_LERP;
+    let r0 = select(select(0u, params.height - 1u, ykind == TAP_LAST), yt & 0xffffu, ylerp);
+    let cy = select(0u, (yt >> 16u) & 0x1ffu, ylerp);
+    let r1 = min(r0 + 1u, params.height - 1u);
+    let b0 = r0 * params.width;
+    let b1 = r1 * params.width;
+    var acc_s = 0u;
+    var acc_q = 0u;
+    for (var x = 0u; x < w; x += chunk) {
+        // Straight-line for every kind of tap (llvmpipe runs both sides of
+        // a branch): First is offset 0 and Last its offset, both with c1 = 0.
+        let t0 = xtap(lv.tap_off + x);
+        let first = select(t0 & 0xffffu, 0u, (t0 >> 25u) == TAP_FIRST);
+        let q0 = (b0 + first) >> 4u;
+        let q1 = (b1 + first) >> 4u;
+        let a_lo = gray_quad(q0);
+        let a_hi = gray_quad(q0 + 1u);
+        let c_lo = gray_quad(q1);
+        let c_hi = gray_quad(q1 + 1u);
+        for (var j = 0u; j < chunk; j++) {
+            let xj = x + j;
+            if (xj < w) {
+                let t = xtap(lv.tap_off + xj);
+                let kind = t >> 25u;
+                let off = select(t & 0xffffu, 0u, kind == TAP_FIRST);
+                let c1 = select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP);
+                let i0 = b0 + off - (q0 << 4u);
+                let i1 = b1 + off - (q1 << 4u);
+                let h0 = (ONE - c1) * byte_at(a_lo, a_hi, i0) + c1 * byte_at(a_lo, a_hi, i0 + 1u);
+                let h1 = (ONE - c1) * byte_at(c_lo, c_hi, i1) + c1 * byte_at(c_lo, c_hi, i1 + 1u);
+                let v = min((h0 * (ONE - cy) + h1 * cy + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
+                acc_s += v;
+                acc_q += v * v;
+                ii[so + xj + 1u] = acc_s;
+                ii[qo + xj + 1u] = acc_q;
+            }
+        }
+    }
+}
+
+fn row_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return gid.x + gid.y * nwg.x * 64u;
+}
+
+// One invocation per table row of the leading levels, whose chunks of 4
+// output pixels fit two texels (engine/src/pyramid.rs `wide_levels`).
+@compute @workgroup_size(64)
+fn resize_rows_wide(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let r = row_index(gid, nwg);
+    if (r >= params.wide_rows) {
+        return;
+    }
+    resize_row(r, 4u);
+}
+
+// One invocation per table row of the other levels, one output pixel a chunk.
+@compute @workgroup_size(64)
+fn resize_rows_narrow(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let r = params.wide_rows + row_index(gid, nwg);
+    if (r >= params.rows) {
+        return;
+    }
+    resize_row(r, 1u);
 }

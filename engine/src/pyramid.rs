@@ -1,7 +1,10 @@
 //! The scale pyramid of `detectMultiScale` on the GPU: OpenCV's grayscale of
 //! the RGB frame, the bit-exact linear resize (`INTER_LINEAR_EXACT`, what
 //! OpenCV 4's cascade uses) to every level, and each level's integral images
-//! (sum, squared sum, optionally tilted sum; `shaders/integral.wgsl`).
+//! (sum, squared sum, optionally tilted sum; `shaders/integral.wgsl`). The
+//! resize is fused with the integral's rows pass (`resize_rows_*` in
+//! `shaders/pyramid.wgsl`): each resized row is summed as it is made, and
+//! the resized images are never stored.
 //!
 //! [`Pyramid::encode`] records all of it for one frame into the caller's
 //! command encoder: one compute pass of at most six dispatches whatever the
@@ -29,9 +32,9 @@ use cpu::{Level, axis_table};
 pub struct LevelGpu {
     pub width: u32,
     pub height: u32,
-    /// First word of the level's image in the levels buffer, one past its last.
-    pub img_word: u32,
-    pub img_word_end: u32,
+    /// Unused, 0 (the resized images are not stored).
+    pub pad0: u32,
+    pub pad1: u32,
     /// First word of the level's sum table in the integral buffer.
     pub sum_off: u32,
     /// First entry of the level's `width` x taps in the x tap table.
@@ -97,8 +100,10 @@ struct Layout {
     /// Resize taps: x taps of every level, then (another table) y taps.
     taps: Vec<u32>,
     ytaps: Vec<u32>,
-    level_words: u32,
     rows: u32,
+    /// The table rows of the leading levels whose chunks of
+    /// [`WIDE_CHUNK`] output pixels fit two gray texels ([`chunk_fits`]).
+    wide_rows: u32,
     cols: u32,
     diags: u32,
 }
@@ -136,20 +141,20 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
     if offsets.len() != levels.len() {
         return Err(input(format!("{} table offsets for {} levels", offsets.len(), levels.len())));
     }
-    let (mut img, mut rows, mut cols, mut diags) = (0u64, 0u64, 0u64, 0u64);
+    let (mut rows, mut cols, mut diags) = (0u64, 0u64, 0u64);
+    let mut wide_rows = None;
     let (mut taps, mut ytaps) = (Vec::new(), Vec::new());
     let mut table = Vec::with_capacity(levels.len());
     for (l, o) in levels.iter().zip(offsets) {
         if l.width == 0 || l.height == 0 || l.width > 0xffff || l.height > 0xffff {
             return Err(input(format!("level {}x{}: sides must be 1..=65535", l.width, l.height)));
         }
-        let words = (u64::from(l.width) * u64::from(l.height)).div_ceil(4);
         let u = |v: u64| u32::try_from(v).map_err(|_| input(format!("frame {width}x{height}: pyramid too large")));
         table.push(LevelGpu {
             width: l.width,
             height: l.height,
-            img_word: u(img)?,
-            img_word_end: u(img + words)?,
+            pad0: 0,
+            pad1: 0,
             sum_off: o.sum,
             tap_off: u(taps.len() as u64)?,
             row_start: u(rows)?,
@@ -163,15 +168,38 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
             tilt_off: o.tilted,
             ytap_off: u(ytaps.len() as u64)?,
         });
-        taps.extend(axis_table(width, l.width).into_iter().map(cpu::Tap::pack));
+        let xt = axis_table(width, l.width);
+        if wide_rows.is_none() && !chunk_fits(&xt) {
+            wide_rows = Some(rows);
+        }
+        taps.extend(xt.into_iter().map(cpu::Tap::pack));
         ytaps.extend(axis_table(height, l.height).into_iter().map(cpu::Tap::pack));
-        img += words;
         rows += u64::from(l.height) + 1;
         cols += u64::from(l.width) + 1;
         diags += u64::from(l.width) + u64::from(l.height) + 1;
     }
     let u = |v: u64| u32::try_from(v).map_err(|_| input(format!("frame {width}x{height}: pyramid too large")));
-    Ok(Layout { table, taps, ytaps, level_words: u(img)?, rows: u(rows)?, cols: u(cols)?, diags: u(diags)? })
+    let wide_rows = wide_rows.unwrap_or(rows);
+    Ok(Layout { table, taps, ytaps, rows: u(rows)?, wide_rows: u(wide_rows)?, cols: u(cols)?, diags: u(diags)? })
+}
+
+/// Output pixels a chunk of `resize_rows_wide` makes from two gray texels.
+pub const WIDE_CHUNK: usize = 4;
+
+/// Whether every chunk of [`WIDE_CHUNK`] output pixels of a row resized
+/// through `taps` reads source bytes that span at most 17 (its first sample
+/// to its last one's neighbour, read even where weighted 0), so that the two
+/// 16-byte texels from the first sample's on hold them all. Levels down to
+/// about a fifth of the frame's size pass.
+pub fn chunk_fits(taps: &[cpu::Tap]) -> bool {
+    let off = |t: &cpu::Tap| match *t {
+        cpu::Tap::First => 0,
+        cpu::Tap::Lerp { offset, .. } | cpu::Tap::Last { offset } => offset,
+    };
+    taps.chunks(WIDE_CHUNK).all(|c| match (c.first(), c.last()) {
+        (Some(a), Some(b)) => off(b) + 1 - off(a) <= 16,
+        _ => true,
+    })
 }
 
 /// `(x, y)` workgroup counts for `n` invocations of `wg` each, x at most 65535.
@@ -187,7 +215,9 @@ struct PyrParams {
     width: u32,
     height: u32,
     n_levels: u32,
-    level_words: u32,
+    rows: u32,
+    wide_rows: u32,
+    pad: [u32; 3],
 }
 
 #[repr(C)]
@@ -202,8 +232,8 @@ struct IntParams {
 #[derive(Debug)]
 struct Pipelines {
     gray: wgpu::ComputePipeline,
-    resize: wgpu::ComputePipeline,
-    rows: wgpu::ComputePipeline,
+    resize_wide: wgpu::ComputePipeline,
+    resize_narrow: wgpu::ComputePipeline,
     tilted_anti: wgpu::ComputePipeline,
     tilted_main: wgpu::ComputePipeline,
     columns: wgpu::ComputePipeline,
@@ -233,30 +263,31 @@ pub struct Pyramid {
     levels: Vec<Level>,
     layout: Layout,
     tilted: bool,
-    /// The gray frame as an R32Uint texture, [`GRAY_TEXELS_PER_ROW`] words a row.
+    /// The gray frame as an Rgba32Uint texture, 16 pixels a texel,
+    /// [`GRAY_TEXELS_PER_ROW`] texels a row.
     gray: wgpu::Texture,
     gray_view: wgpu::TextureView,
-    images: wgpu::Buffer,
     target: IntegralTarget,
     pipelines: Pipelines,
-    resize_bg: wgpu::BindGroup,
-    rows_bg: wgpu::BindGroup,
+    /// `resize_rows_wide`'s and `resize_rows_narrow`'s bind groups.
+    resize_bg: (wgpu::BindGroup, wgpu::BindGroup),
     tilted_bg: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
     columns_bg: wgpu::BindGroup,
     pyr_params: wgpu::Buffer,
 }
 
-/// Words (of four gray pixels) in a row of the gray texture, as a power of
-/// two (`GRAY_ROW_LOG2` in shaders/pyramid.wgsl).
+/// Texels (of sixteen gray pixels) in a row of the gray texture, as a
+/// power of two (`GRAY_ROW_LOG2` in shaders/pyramid.wgsl).
 pub const GRAY_ROW_LOG2: u32 = 11;
-/// Words in a row of the gray texture.
+/// Texels in a row of the gray texture.
 pub const GRAY_TEXELS_PER_ROW: u32 = 1 << GRAY_ROW_LOG2;
 
-/// The gray frame's R32Uint texture: `to_gray` writes it as a storage
-/// texture, `resize` samples it.
+/// The gray frame's Rgba32Uint texture: `to_gray` writes it as a storage
+/// texture, `resize_rows_*` sample it (a chunk reads the texel after its
+/// first sample's, so one texel past the last pixel's is allocated).
 fn gray_texture(gpu: &Gpu, width: u32, height: u32) -> Result<(wgpu::Texture, wgpu::TextureView), GpuError> {
-    let words = (u64::from(width) * u64::from(height)).div_ceil(4);
-    let rows = words.div_ceil(u64::from(GRAY_TEXELS_PER_ROW)).max(1);
+    let texels = (u64::from(width) * u64::from(height)).div_ceil(16) + 1;
+    let rows = texels.div_ceil(u64::from(GRAY_TEXELS_PER_ROW));
     let max = gpu.device().limits().max_texture_dimension_2d;
     if rows > u64::from(max) {
         return Err(input(format!(
@@ -269,7 +300,7 @@ fn gray_texture(gpu: &Gpu, width: u32, height: u32) -> Result<(wgpu::Texture, wg
         mip_level_count: 1,
         sample_count: 1,
         dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::R32Uint,
+        format: wgpu::TextureFormat::Rgba32Uint,
         usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
         view_formats: &[],
     });
@@ -359,14 +390,13 @@ impl Pyramid {
         let im = gpu.shader("integral.wgsl", crate::shaders::source("integral.wgsl")?)?;
         let pipelines = Pipelines {
             gray: gpu.compute_pipeline("pyramid", &pm, "to_gray")?,
-            resize: gpu.compute_pipeline("pyramid", &pm, "resize")?,
-            rows: gpu.compute_pipeline("integral", &im, "rows")?,
+            resize_wide: gpu.compute_pipeline("pyramid", &pm, "resize_rows_wide")?,
+            resize_narrow: gpu.compute_pipeline("pyramid", &pm, "resize_rows_narrow")?,
             tilted_anti: gpu.compute_pipeline("integral", &im, "tilted_anti")?,
             tilted_main: gpu.compute_pipeline("integral", &im, "tilted_main")?,
             columns: gpu.compute_pipeline("integral", &im, "columns")?,
         };
         let (gray, gray_view) = gray_texture(gpu, width, height)?;
-        let images = storage(gpu, "pyramid levels", u64::from(layout.level_words))?;
         let dev = gpu.device();
         let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
@@ -390,7 +420,7 @@ impl Pyramid {
         let n_levels = layout.table.len() as u32;
         let pyr_params = init(
             "pyramid params",
-            bytemuck::bytes_of(&PyrParams { width, height, n_levels, level_words: layout.level_words }),
+            bytemuck::bytes_of(&PyrParams { width, height, n_levels, rows: layout.rows, wide_rows: layout.wide_rows, pad: [0; 3] }),
             wgpu::BufferUsages::UNIFORM,
         );
         let int_params = init(
@@ -399,11 +429,13 @@ impl Pyramid {
             wgpu::BufferUsages::UNIFORM,
         );
         let ii = &target.buffer;
-        let (resize_bg, rows_bg, tilted_bg, columns_bg) = gpu.scoped(|| {
-            let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (5, &images), (6, &ytaps_buf)];
-            let resize_bg = bind(gpu, "pyramid resize", &pipelines.resize, &buffers, &[(7, &gray_view)]);
-            let rows_bg =
-                bind(gpu, "integral rows", &pipelines.rows, &[(0, &int_params), (1, &table), (2, &images), (3, ii)], &[]);
+        let (resize_bg, tilted_bg, columns_bg) = gpu.scoped(|| {
+            let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (6, &ytaps_buf), (8, ii)];
+            let views = [(7, &gray_view)];
+            let resize_bg = (
+                bind(gpu, "pyramid resize_rows_wide", &pipelines.resize_wide, &buffers, &views),
+                bind(gpu, "pyramid resize_rows_narrow", &pipelines.resize_narrow, &buffers, &views),
+            );
             let tilted_bg = tilted.then(|| {
                 let e = [(0, &int_params), (1, &table), (3, ii)];
                 (
@@ -412,7 +444,7 @@ impl Pyramid {
                 )
             });
             let columns_bg = bind(gpu, "integral columns", &pipelines.columns, &[(0, &int_params), (1, &table), (3, ii)], &[]);
-            (resize_bg, rows_bg, tilted_bg, columns_bg)
+            (resize_bg, tilted_bg, columns_bg)
         })?;
         tracing::debug!(width, height, levels = levels.len(), "pyramid planned");
         Ok(Self {
@@ -423,11 +455,9 @@ impl Pyramid {
             tilted,
             gray,
             gray_view,
-            images,
             target,
             pipelines,
             resize_bg,
-            rows_bg,
             tilted_bg,
             columns_bg,
             pyr_params,
@@ -489,15 +519,22 @@ impl Pyramid {
             name: "gray",
             pipeline: &pl.gray,
             bind_group: gray_bg,
-            dims: dispatch_dims((self.width * self.height).div_ceil(4), 256),
+            dims: dispatch_dims((self.width * self.height).div_ceil(16), 256),
         }];
         if self.levels.is_empty() {
             return out;
         }
         let lay = &self.layout;
-        out.push(Step { name: "resize", pipeline: &pl.resize, bind_group: &self.resize_bg, dims: dispatch_dims(lay.level_words, 256) });
-        // `rows`: one invocation per table row.
-        out.push(Step { name: "integral rows", pipeline: &pl.rows, bind_group: &self.rows_bg, dims: dispatch_dims(lay.rows, 64) });
+        // The resize and the integral rows: one invocation per table row.
+        let (wide_bg, narrow_bg) = &self.resize_bg;
+        if lay.wide_rows > 0 {
+            let dims = dispatch_dims(lay.wide_rows, 64);
+            out.push(Step { name: "resize + rows (chunks of 4)", pipeline: &pl.resize_wide, bind_group: wide_bg, dims });
+        }
+        if lay.rows > lay.wide_rows {
+            let dims = dispatch_dims(lay.rows - lay.wide_rows, 64);
+            out.push(Step { name: "resize + rows (pixel by pixel)", pipeline: &pl.resize_narrow, bind_group: narrow_bg, dims });
+        }
         if let Some((anti, main)) = &self.tilted_bg {
             out.push(Step { name: "tilted anti", pipeline: &pl.tilted_anti, bind_group: anti, dims: dispatch_dims(lay.diags, 64) });
             out.push(Step { name: "tilted main", pipeline: &pl.tilted_main, bind_group: main, dims: dispatch_dims(lay.diags, 64) });
@@ -542,20 +579,18 @@ impl Pyramid {
         self.layout.table.get(l).ok_or_else(|| input(format!("level {l} of {}", self.layout.table.len())))
     }
 
-    /// Reads level `l`'s image back (tests, debugging).
-    pub fn read_level_image(&self, gpu: &Gpu, l: usize) -> Result<Vec<u8>, GpuError> {
-        let lv = *self.level(l)?;
-        let bytes =
-            gpu.read_buffer(&self.images, u64::from(lv.img_word) * 4, u64::from(lv.img_word_end - lv.img_word) * 4)?;
-        Ok(bytes[..(lv.width * lv.height) as usize].to_vec())
+    /// The table rows that `resize_rows_wide` takes, and all of them
+    /// (tests: both kernels must be covered).
+    pub fn wide_rows(&self) -> (u32, u32) {
+        (self.layout.wide_rows, self.layout.rows)
     }
 
     /// Reads the gray frame back (tests, debugging).
     pub fn read_gray(&self, gpu: &Gpu) -> Result<Vec<u8>, GpuError> {
         let n = (self.width * self.height) as usize;
         let size = self.gray.size();
-        let row_bytes = GRAY_TEXELS_PER_ROW * 4;
-        let buffer = storage(gpu, "pyramid gray readback", u64::from(size.height) * u64::from(GRAY_TEXELS_PER_ROW))?;
+        let row_bytes = GRAY_TEXELS_PER_ROW * 16;
+        let buffer = storage(gpu, "pyramid gray readback", u64::from(size.height) * u64::from(GRAY_TEXELS_PER_ROW) * 4)?;
         gpu.scoped(|| {
             let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read gray") });
             enc.copy_texture_to_buffer(

@@ -1,5 +1,7 @@
 //! The GPU scale pyramid and integral images == their CPU twins, word for
-//! word (gray, every level's resized image, sum, squared and tilted sums).
+//! word (gray, and every level's sum, squared and tilted sums of the CPU
+//! twin's resized image: the GPU never stores its resized images, it sums
+//! each row as it resizes it).
 #![expect(clippy::unwrap_used, reason = "test helpers outside #[test] fns unwrap too")]
 
 use marionette_engine::GpuFrame;
@@ -25,7 +27,6 @@ fn check(name: &str, rgb: &[u8], w: u32, h: u32, params: &PyramidParams, tilted:
         let tag = format!("{name} level {l} ({lw}x{lh})");
         let mut img = vec![0u8; (lw * lh) as usize];
         resize_linear_exact(&gray, w, h, &mut img, lw, lh).unwrap();
-        assert_eq!(pyr.read_level_image(gpu, l).unwrap(), img, "{tag}: image");
         let n = integral_len(lw, lh);
         let (mut sum, mut sq, mut ti) = (vec![0u32; n], vec![0u32; n], vec![0u32; n]);
         integral(&img, lw, lh, &mut sum, Some(&mut sq), Some(&mut ti)).unwrap();
@@ -67,8 +68,13 @@ fn a_shared_photo_matches_the_twins() {
     let (w, h) = img.dimensions();
     let p = PyramidParams { min_width: 24, min_height: 24, ..PyramidParams::new(1.1, 24, 24) };
     let n = check("grace_hopper crop", img.as_raw(), w, h, &p, true);
-    if test_gpu().is_some() {
+    if let Some(gpu) = test_gpu() {
         assert!(n > 10, "{n} levels");
+        // Both resize kernels ran: chunks of 4 on the large levels, pixel by
+        // pixel on the smallest.
+        let pyr = Pyramid::new(gpu, w, h, &levels(w, h, &p).unwrap(), false).unwrap();
+        let (wide, rows) = pyr.wide_rows();
+        assert!(wide > 0 && wide < rows, "wide rows {wide} of {rows}");
     }
 }
 
