@@ -50,12 +50,11 @@ struct Params {
     gr: u32,
     list_base: u32,
     tile_cap: u32,
-    // tile_pack: tiles in all, the first tile of this
-    // dispatch, integral tables a tile holds (the sum[, the tilted sum]).
+    // tile_pack: tiles in all, the first tile of this dispatch's buffer.
     n_tiles: u32,
     tile_base: u32,
-    n_tables: u32,
-    _pad0: u32,
+    _pad4: u32,
+    _pad5: u32,
     _pad1: u32,
     _pad2: u32,
     _pad3: u32,
@@ -89,14 +88,15 @@ struct Counts {
     n: array<atomic<u32>, 16>,
 }
 
-// layers[0..4] = (n_layers, total_windows, total_rows, 0), then Layer structs
+// layers[0..4] = (n_layers, total_windows, total_rows, total_cols: integral
+// columns, stride each), then Layer structs
 // (at most 255: gpu.rs refuses more). A uniform buffer, for the reason given
 // at `cascade`.
 struct Layers {
     n_layers: u32,
     total_windows: u32,
     total_rows: u32,
-    _pad: u32,
+    total_cols: u32,
     layer: array<Layer, 255>,
 }
 
@@ -137,7 +137,8 @@ const COMPACT: bool = false; // Haar stumps as compact records (H_STUMPS)
 // Where the cascade reads the integral images (engine/src/cascade/gpu.rs
 // `IntegralSpace`): this default reads `ii`, a storage buffer (passes
 // first, scan, stages). GpuCascade replaces this block with readers of
-// uniform tiles of TILE x TILE words that `tile_pack` copies out of `ii`
+// uniform tiles of TILE x TILE words (the sums: views of the strips that
+// `tile_columns` writes; the tilted sums: copies `tile_pack` makes)
 // (passes tile_*): llvmpipe reads a uniform word at a per-invocation
 // address with a plain gather, ~10x cheaper than a storage word.
 
@@ -716,10 +717,10 @@ struct TileCounts {
 @group(0) @binding(15) var<storage, read> tile_table: array<TileInfo>;
 @group(0) @binding(16) var<storage, read_write> tiles_out: array<vec4<u32>>;
 
-// Copies every tile's tables (the sum, and the tilted sum for tilted
-// features) out of `ii`, four words an invocation:
-// workgroup (x, y, z) = (quads, tile - params.tile_base, table). Words
-// outside the layer are 0 (no window reads them).
+// Copies every tile's tilted sums out of `ii` (tile_columns writes the
+// sums into strips that the tiles view), four words an invocation:
+// workgroup (x, y) = (quads, tile - params.tile_base). Words outside the
+// layer are 0 (no window reads them).
 @compute @workgroup_size(64)
 fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
     let info = tile_table[params.tile_base + wid.y];
@@ -727,15 +728,70 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     let q = wid.x * 64u + li;
     let gx = info.tx0 + (q % (TILE / 4u)) * 4u;
     let gy = info.ty0 + q / (TILE / 4u);
-    // Table 0 is the sum, table 1 (cascades with tilted features) the tilted sum.
-    let ofs = select(l.sum_ofs, l.tilt_ofs, wid.z == 1u);
-    let row = ofs + min(gy, l.ii_rows - 1u) * l.stride;
+    let row = l.tilt_ofs + min(gy, l.ii_rows - 1u) * l.stride;
     var v = vec4<u32>(0u);
     for (var k = 0u; k < 4u; k++) {
         let x = gx + k;
         v[k] = select(0u, ii[row + min(x, l.stride - 1u)], (x < l.stride) & (gy < l.ii_rows));
     }
-    tiles_out[(wid.y * params.n_tables + wid.z) * (TILE_WORDS / 4u) + q] = v;
+    tiles_out[wid.y * (TILE_WORDS / 4u) + q] = v;
+}
+
+// The integral buffer, writable: tile_columns finishes the squared sums in it.
+@group(0) @binding(17) var<storage, read_write> ii_rw: array<u32>;
+// The finished sums of every layer in column strips: strip j of layer k
+// holds its table's columns j * px .. j * px + TILE (px = the tiles' origin
+// pitch, the block's grid columns * ystep) at TILE words a row, from word
+// strip_info[k].x + j * strip_info[k].y, enough rows that each tile of the
+// strip is a TILE x TILE slice of it (tiles.rs `strip_layout`): a tile's
+// uniform binding views its strip at its row, so nothing copies the sums
+// into tiles. Every table column lies in one strip or two (tiles_fit:
+// windows at most TILE / 2 wide, so px >= TILE / 2).
+@group(0) @binding(18) var<storage, read_write> strips: array<u32>;
+@group(0) @binding(19) var<uniform> strip_info: array<vec4<u32>, 255>;
+
+// The columns pass of the integral images on the tiled path, in place of
+// integral.wgsl's `columns` and of copying the sums into tiles: one
+// invocation per integral column of every layer turns the row prefixes
+// that the pyramid left in `ii` into column sums, writes the squared sums
+// back (the variance test reads them there) and the sums into their strips.
+@compute @workgroup_size(64)
+fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let c = gid.x + gid.y * nwg.x * WG;
+    if (c >= layers.total_cols) {
+        return;
+    }
+    // The layer of column c (layers' columns are in order, stride each).
+    var k = 0u;
+    var x = c;
+    while (k + 1u < layers.n_layers) & (x >= layers.layer[k].stride) {
+        x -= layers.layer[k].stride;
+        k++;
+    }
+    let l = layers.layer[k];
+    let si = strip_info[k];
+    let px = (l.tile_g & 0xffffu) * l.ystep;
+    // The strips holding x: j_lo ..= j_hi (none past the last tile's reach).
+    let j_hi = min(x / px, l.tiles_x - 1u);
+    let j_lo = select(0u, (x - TILE + px) / px, x >= TILE);
+    let one = j_lo <= j_hi;
+    let two = j_lo < j_hi;
+    let at_hi = si.x + j_hi * si.y + x - j_hi * px;
+    let at_lo = si.x + j_lo * si.y + x - j_lo * px;
+    var acc_s = 0u;
+    var acc_q = 0u;
+    for (var y = 0u; y < l.ii_rows; y++) {
+        let i = y * l.stride + x;
+        acc_s += ii_rw[l.sum_ofs + i];
+        acc_q += ii_rw[l.sq_ofs + i];
+        ii_rw[l.sq_ofs + i] = acc_q;
+        if (one) {
+            strips[at_hi + y * TILE] = acc_s;
+        }
+        if (two) {
+            strips[at_lo + y * TILE] = acc_s;
+        }
+    }
 }
 
 // Window li of this dispatch's tile: its grid index, layer and tile base.

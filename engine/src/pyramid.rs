@@ -91,6 +91,12 @@ pub fn packed_offsets(sizes: impl IntoIterator<Item = (u32, u32)>, tilted: bool)
 pub struct IntegralTarget {
     pub buffer: wgpu::Buffer,
     pub offsets: Vec<TableOffsets>,
+    /// Whether the pyramid runs the integral's columns pass. Without it the
+    /// sum and squared sum tables hold each row's prefix sums (what the
+    /// tilted passes read), for the caller to finish: the cascade's tiled
+    /// path does that and writes the sums into its tiles in the same pass
+    /// (`tile_columns` in shaders/cascade.wgsl).
+    pub columns: bool,
 }
 
 /// Layout of all levels in the shared buffers, computed on the CPU.
@@ -348,7 +354,7 @@ impl Pyramid {
     pub fn new(gpu: &Gpu, width: u32, height: u32, levels: &[Level], tilted: bool) -> Result<Self, GpuError> {
         let (offsets, words) = packed_offsets(levels.iter().map(|l| (l.width, l.height)), tilted);
         let buffer = storage(gpu, "pyramid integrals", words)?;
-        Self::with_target(gpu, width, height, levels, IntegralTarget { buffer, offsets }, tilted)
+        Self::with_target(gpu, width, height, levels, IntegralTarget { buffer, offsets, columns: true }, tilted)
     }
 
     /// A pyramid writing its integral tables into `target` (e.g. the
@@ -539,7 +545,9 @@ impl Pyramid {
             out.push(Step { name: "tilted anti", pipeline: &pl.tilted_anti, bind_group: anti, dims: dispatch_dims(lay.diags, 64) });
             out.push(Step { name: "tilted main", pipeline: &pl.tilted_main, bind_group: main, dims: dispatch_dims(lay.diags, 64) });
         }
-        out.push(Step { name: "integral columns", pipeline: &pl.columns, bind_group: &self.columns_bg, dims: dispatch_dims(lay.cols, 64) });
+        if self.target.columns {
+            out.push(Step { name: "integral columns", pipeline: &pl.columns, bind_group: &self.columns_bg, dims: dispatch_dims(lay.cols, 64) });
+        }
         out
     }
 

@@ -6,7 +6,9 @@
 
 use marionette_engine::cascade::Cascade;
 use marionette_engine::cascade::gpu::{COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, shader_source, stage_words, uniform_stage_groups};
-use marionette_engine::cascade::tiles::{BAKED_STUMPS, TILE, baked_stage_fns, tile_layout, tile_phases, tiled_source, tiles_fit};
+use marionette_engine::cascade::tiles::{
+    BAKED_STUMPS, TILE, baked_stage_fns, strip_layout, tile_layout, tile_phases, tiled_source, tiles_fit,
+};
 use marionette_engine::cascade::{DetectParams, scale_levels};
 
 #[test]
@@ -99,7 +101,10 @@ fn every_specialised_cascade_shader_validates() {
 
 /// Every grid window of every layer lies in exactly one tile, its lists'
 /// regions are disjoint and in order, and a window's reads (origin to
-/// origin + window, inclusive) stay inside its tile.
+/// origin + window, inclusive) stay inside its tile. Each tile's view of
+/// the sums' strips starts where `tile_columns` writes its strip's row
+/// `ty0` (strip `tx0 / px` of its layer, px the tiles' origin pitch), on a
+/// uniform binding's alignment, and ends inside the strips.
 #[test]
 fn tiles_cover_every_window_once() {
     let path = std::path::Path::new("/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml");
@@ -113,6 +118,8 @@ fn tiles_cover_every_window_once() {
         let levels = scale_levels(&c, w, h, &DetectParams::default()).unwrap();
         let (tiles, per_layer) = tile_layout(&c, &levels);
         assert_eq!(per_layer.len(), levels.len());
+        let ii_rows: Vec<u32> = levels.iter().map(|l| l.height + 1).collect();
+        let strips = strip_layout(&tiles, &per_layer, &ii_rows);
         let mut next_base = 0;
         for (k, l) in levels.iter().enumerate() {
             let (cols, rows) = (l.scan_width.div_ceil(l.ystep), l.scan_height.div_ceil(l.ystep));
@@ -122,6 +129,14 @@ fn tiles_cover_every_window_once() {
                 assert_eq!(t.list_base, next_base, "{w}x{h} layer {k}: list regions in order");
                 next_base += t.gc * t.gr;
                 assert_eq!((t.tx0, t.ty0), (t.c0 * l.ystep, t.r0 * l.ystep));
+                let px = lt.block.0 * l.ystep;
+                assert!(px >= TILE / 2 && t.tx0.is_multiple_of(px), "{w}x{h} layer {k}: tile origin pitch {px}");
+                let (base, strip) = strips.layers[k];
+                let view = strips.tiles[ti];
+                let want = u64::from(base) + u64::from(t.tx0 / px) * u64::from(strip) + u64::from(t.ty0 * TILE);
+                assert_eq!(view, want, "{w}x{h} layer {k} tile {ti}: its strip's row ty0");
+                assert!(view.is_multiple_of(64) && view + u64::from(TILE * TILE) <= strips.words, "{w}x{h} tile {ti}: view {view}");
+                assert!(strip >= (l.height + 1) * TILE, "a strip holds every table row");
                 for r in t.r0..t.r0 + t.gr {
                     for col in t.c0..t.c0 + t.gc {
                         seen[(r * cols + col) as usize] += 1;

@@ -342,8 +342,7 @@ pub(super) struct Params {
     pub tile_cap: u32,
     pub n_tiles: u32,
     pub tile_base: u32,
-    pub n_tables: u32,
-    pub _pad: [u32; 4],
+    pub _pad: [u32; 5],
 }
 
 /// Buffers sized for one frame geometry.
@@ -616,7 +615,7 @@ impl GpuCascade {
             .into());
         }
         let mut meta: Vec<u32> = vec![levels.len() as u32, 0, 0, 0];
-        let (mut windows, mut rows) = (0u32, 0u32);
+        let (mut windows, mut rows, mut cols_ii) = (0u32, 0u32, 0u32);
         let wh = |w: u32, h: u32| (w & 0xffff) | (h << 16);
         let (tiles, layer_tiles) = tile_layout(&self.cascade, levels);
         for ((l, o), lt) in levels.iter().zip(&offsets).zip(&layer_tiles) {
@@ -626,9 +625,11 @@ impl GpuCascade {
             meta.extend([lt.first, lt.tiles_x, wh(lt.block.0, lt.block.1), l.height + 1]);
             windows += cols * nrows;
             rows += nrows;
+            cols_ii += o.stride;
         }
         meta[1] = windows;
         meta[2] = rows;
+        meta[3] = cols_ii;
         // The shader's uniform `Layers` holds 255 layers of 16 words.
         meta.resize(4 + 255 * 16, 0);
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST | wgpu::BufferUsages::COPY_SRC;
@@ -722,6 +723,9 @@ impl GpuCascade {
                     counts: &counts,
                     capacity,
                     total_rows: rows,
+                    total_cols: cols_ii,
+                    tables: levels.iter().zip(&offsets).map(|(l, o)| (o.stride, l.height + 1)).collect(),
+                    layer_tiles: &layer_tiles,
                     skin_min,
                     gate: match self.gate.as_ref() {
                         Some(Gate { pipes: GatePipes::Tiles(g), mask: Some(mask), .. }) => Some((g, mask.integral())),
@@ -761,10 +765,17 @@ impl GpuCascade {
         }
         self.ensure_plan(gpu, levels)?;
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() })?;
+        // The tiled passes take the sums as the pyramid leaves them, each
+        // row's prefix sums (tile_columns adds them up the columns).
         for (imgs, o) in layers.iter().zip(&plan.offsets) {
-            gpu.queue().write_buffer(&plan.ii, u64::from(o.sum) * 4, bytemuck::cast_slice(&imgs.sum));
+            let stride = o.stride as usize;
+            let upload = |at: u32, t: &[u32]| {
+                let t = if plan.tiled.is_some() { row_prefixes(t, stride) } else { t.to_vec() };
+                gpu.queue().write_buffer(&plan.ii, u64::from(at) * 4, bytemuck::cast_slice(&t));
+            };
+            upload(o.sum, &imgs.sum);
             if self.cascade.kind == FeatureKind::Haar {
-                gpu.queue().write_buffer(&plan.ii, u64::from(o.sqsum) * 4, bytemuck::cast_slice(&imgs.sqsum));
+                upload(o.sqsum, &imgs.sqsum);
             }
             if self.cascade.has_tilted {
                 gpu.queue().write_buffer(&plan.ii, u64::from(o.tilted) * 4, bytemuck::cast_slice(&imgs.tilted));
@@ -859,6 +870,8 @@ impl GpuCascade {
             let target = IntegralTarget {
                 buffer: plan.ii.clone(),
                 offsets: plan.offsets.iter().map(|o| TableOffsets { sum: o.sum, sqsum: o.sqsum, tilted: o.tilted }).collect(),
+                // The tiled passes finish the tables themselves (tile_columns).
+                columns: plan.tiled.is_none(),
             };
             let pl: Vec<_> = levels.iter().map(pyramid_level).collect();
             self.pyramid = Some(Pyramid::with_target(gpu, frame.width(), frame.height(), &pl, target, self.cascade.has_tilted)?);
@@ -952,7 +965,15 @@ impl GpuCascade {
                 let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
                 enc.clear_buffer(&tp.tile_counts, 0, None);
                 gpu.queue().submit(Some(enc.finish()));
-                run(format!("tile pack: {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
+                let t = std::time::Instant::now();
+                let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
+                tp.record_sums(&mut enc, pipes);
+                gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
+                gpu.wait()?;
+                out.steps.push((format!("tile columns: sums into strips for {} tiles", tp.n_tiles), t.elapsed().as_secs_f64() * 1e3));
+                if self.cascade.has_tilted {
+                    run(format!("tile pack (tilted): {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
+                }
                 run(
                     format!("tile first: variance + stage 0 on {} windows", plan.total_windows),
                     &|pass| tp.record_first(pass, pipes),
@@ -1062,4 +1083,15 @@ impl GpuCascade {
         }
         Ok(out)
     }
+}
+
+/// An integral table (rows of `stride` words) as the prefix sums of each
+/// image row that the pyramid's rows pass leaves: row `y` less row `y - 1`
+/// (wrapping, so exact modulo 2^32 as the tables are).
+fn row_prefixes(table: &[u32], stride: usize) -> Vec<u32> {
+    let mut out = table.to_vec();
+    for (o, (a, b)) in out.iter_mut().skip(stride).zip(table.iter().skip(stride).zip(table)) {
+        *o = a.wrapping_sub(*b);
+    }
+    out
 }

@@ -8,8 +8,11 @@
 //! integral reads. A uniform binding holds 64 KiB, so each layer's sum (and
 //! tilted sum) is cut into tiles of [`TILE`] x [`TILE`] words that overlap by
 //! a window: every grid window whose origin lies in a tile's block reads only
-//! that tile. `tile_pack` copies the tiles out of the packed integral
-//! buffer; then every pass runs once per tile (its bind group binds the
+//! that tile. The sums are written straight into column strips by the
+//! integral's columns pass (`tile_columns`, [`strip_layout`]), in which
+//! every tile is a contiguous slice that its binding views; `tile_pack`
+//! copies the tilted sums out of the packed integral buffer into tiles of
+//! their own. Then every pass runs once per tile (its bind group binds the
 //! tile's slices) and each tile keeps its survivors in its own region of the
 //! lists, so that the next pass of a tile reads its own survivors only. The
 //! stage groups after stage 0 run in a few phases ([`tile_phases`]), each
@@ -31,7 +34,8 @@
 //!
 //! The cost is one dispatch per tile and pass (tens of microseconds each on
 //! llvmpipe), a submission and a read-back of one counter per tile before
-//! each list pass, and a copy of every layer; on a real GPU the storage
+//! each list pass, and the sums written once more for the columns that two
+//! strips hold; on a real GPU the storage
 //! path's cached reads are cheap, so [`IntegralSpace::for_adapter`] picks
 //! tiles on CPU adapters only.
 
@@ -56,8 +60,8 @@ pub enum IntegralSpace {
     /// The packed storage buffer, each pass over all windows at once: the
     /// path for GPUs.
     Storage,
-    /// Uniform tiles copied out of it, each pass once per tile: the path
-    /// for CPU adapters (see the module docs).
+    /// Uniform tiles viewing (sums) or copied out of it (tilted sums), each
+    /// pass once per tile: the path for CPU adapters (see the module docs).
     Tiles,
 }
 
@@ -72,7 +76,11 @@ impl IntegralSpace {
 /// True when a window of `c` and everything its features read fit one
 /// tile: the window plus its last row and column at most [`TILE`] words a
 /// side, every feature inside the window, and at least two stages (the
-/// last tiled phase writes the final list).
+/// last tiled phase writes the final list); and the window at most
+/// `TILE / 2` wide, so that the tiles' origins are at least that far apart
+/// and every table column lies in one or two of the sums' strips
+/// ([`strip_layout`]; every opencv-data cascade is, the widest being the
+/// 64-pixel licence plates).
 pub fn tiles_fit(c: &Cascade) -> bool {
     let (w, h) = (c.window.0 as i32, c.window.1 as i32);
     let inside = |x0: i32, y0: i32, x1: i32, y1: i32| x0 >= 0 && y0 >= 0 && x1 <= w && y1 <= h;
@@ -92,7 +100,7 @@ pub fn tiles_fit(c: &Cascade) -> bool {
     let [nx, ny, nw, nh] = c.norm_rect();
     w >= 1
         && h >= 1
-        && w < TILE as i32
+        && w <= TILE as i32 / 2
         && h < TILE as i32
         && c.stages.len() >= 2
         && inside(nx, ny, nx + nw, ny + nh)
@@ -436,6 +444,7 @@ pub fn tile_layout(c: &Cascade, levels: &[ScaleLevel]) -> (Vec<Tile>, Vec<LayerT
 #[derive(Debug)]
 pub(super) struct TiledPipes {
     pub pack: wgpu::ComputePipeline,
+    pub columns: wgpu::ComputePipeline,
     pub first: wgpu::ComputePipeline,
     pub scan: wgpu::ComputePipeline,
     pub phases: Vec<TilePhase>,
@@ -466,6 +475,7 @@ enum Slot {
 use Slot::{Read, ReadWrite, Uniform};
 
 const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
+const COLUMNS: &[(u32, Slot)] = &[(2, Uniform), (17, ReadWrite), (18, ReadWrite), (19, Uniform)];
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
 const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
@@ -519,6 +529,7 @@ impl TiledPipes {
     pub fn new(gpu: &Gpu, module: &wgpu::ShaderModule, phases: Vec<Vec<usize>>, bound: Vec<Vec<usize>>, windows: &[u32]) -> Result<Self, GpuError> {
         Ok(Self {
             pack: pipeline(gpu, module, "tile_pack", PACK)?,
+            columns: pipeline(gpu, module, "tile_columns", COLUMNS)?,
             first: pipeline(gpu, module, "tile_first", FIRST)?,
             scan: pipeline(gpu, module, "tile_scan", SCAN)?,
             phases: phases
@@ -558,7 +569,6 @@ impl TileGate {
 #[derive(Debug)]
 pub(super) struct TiledPlan {
     pub n_tiles: u32,
-    n_tables: u32,
     /// Survivor counters: (phases + 1) x tiles, then the gate's (tiles).
     pub tile_counts: wgpu::Buffer,
     /// Where one range of `n_tiles` counters is read back ([`Self::run`]).
@@ -567,6 +577,10 @@ pub(super) struct TiledPlan {
     caps: Vec<u32>,
     /// (bind group, tiles) of each tile buffer's pack dispatch.
     pack_bgs: Vec<(wgpu::BindGroup, u32)>,
+    /// `tile_columns`' bind group and its invocations (the integral
+    /// columns of all layers).
+    columns_bg: wgpu::BindGroup,
+    total_cols: u32,
     /// Workgroups of each tile's first pass, and its bind groups.
     first_groups: Vec<u32>,
     first_bgs: Vec<wgpu::BindGroup>,
@@ -587,6 +601,46 @@ struct GatedBinds {
     listed: Vec<wgpu::BindGroup>,
 }
 
+/// Where the sums of the tiled path lie ([`strip_layout`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StripLayout {
+    /// Per layer: its first strip's first word and the words of a strip.
+    pub layers: Vec<(u32, u32)>,
+    /// Per tile: the first word of its `TILE` x `TILE` view.
+    pub tiles: Vec<u64>,
+    /// Words in all.
+    pub words: u64,
+}
+
+/// The column strips that hold the finished sums (`strips` in
+/// shaders/cascade.wgsl): a layer has a strip per column of tiles, `TILE`
+/// words wide at `TILE` words a row, as many rows as its table has or as its
+/// last tile row reaches down to, whichever is more; so that each tile is a
+/// contiguous `TILE` x `TILE` slice of its strip, which a uniform binding
+/// views directly. `ii_rows` is each layer's table rows (`height + 1`).
+pub fn strip_layout(tiles: &[Tile], per_layer: &[LayerTiles], ii_rows: &[u32]) -> StripLayout {
+    let mut layers = Vec::with_capacity(per_layer.len());
+    let mut at = 0u64;
+    for (k, lt) in per_layer.iter().enumerate() {
+        let reach = tiles.iter().filter(|t| t.layer == k as u32).map(|t| t.ty0 + TILE).max().unwrap_or(0);
+        let rows = reach.max(ii_rows.get(k).copied().unwrap_or(0));
+        let strip = u64::from(rows) * u64::from(TILE);
+        layers.push((at as u32, strip as u32));
+        at += strip * u64::from(lt.tiles_x);
+    }
+    let tiles = tiles
+        .iter()
+        .enumerate()
+        .map(|(i, t)| {
+            let lt = per_layer.get(t.layer as usize).copied().unwrap_or_default();
+            let (base, strip) = layers.get(t.layer as usize).copied().unwrap_or((0, 0));
+            let tc = (i as u32).saturating_sub(lt.first) % lt.tiles_x.max(1);
+            u64::from(base) + u64::from(tc) * u64::from(strip) + u64::from(t.ty0) * u64::from(TILE)
+        })
+        .collect();
+    StripLayout { layers, tiles, words: at }
+}
+
 /// What [`TiledPlan::new`] binds from the plan.
 pub(super) struct TiledInputs<'a> {
     pub cascade: &'a Cascade,
@@ -599,6 +653,12 @@ pub(super) struct TiledInputs<'a> {
     pub counts: &'a wgpu::Buffer,
     pub capacity: u32,
     pub total_rows: u32,
+    pub total_cols: u32,
+    /// Each layer's integral columns and rows (its table's stride and
+    /// `height + 1`).
+    pub tables: Vec<(u32, u32)>,
+    /// Each layer's tile grid ([`tile_layout`]).
+    pub layer_tiles: &'a [LayerTiles],
     pub skin_min: u32,
     /// The gate's pipelines and skin integral, when gated.
     pub gate: Option<(&'a TileGate, &'a wgpu::Buffer)>,
@@ -633,36 +693,54 @@ impl TiledPlan {
         let limits = dev.limits();
         let n_tiles = inp.tiles.len() as u32;
         let haar = inp.cascade.kind == FeatureKind::Haar;
-        // A tile holds the sum and (tilted features) the tilted sum.
+        // The sums lie in column strips ([`strip_layout`]); tile buffers
+        // hold the tilted sums (cascades with tilted features).
         let tilted = haar && inp.cascade.has_tilted;
-        let n_tables = 1 + u32::from(tilted);
-        let table_of = |b: u32| -> Option<u32> {
-            match b {
-                0 => Some(0),
-                2 if tilted => Some(1),
-                _ => None,
-            }
-        };
-        // Tile buffers: as many tiles each as one storage binding holds.
-        let per_buf = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) / (u64::from(n_tables) * TILE_BYTES);
+        let ii_rows: Vec<u32> = inp.tables.iter().map(|t| t.1).collect();
+        let strips_at = strip_layout(inp.tiles, inp.layer_tiles, &ii_rows);
+        let strip_bytes = (strips_at.words * 4).max(TILE_BYTES);
+        let bind_max = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        if strip_bytes > bind_max {
+            return Err(GpuError::Input {
+                kernel: "cascade",
+                reason: format!("the tiled sums need {} MiB, the adapter binds at most {} MiB", strip_bytes >> 20, bind_max >> 20),
+            });
+        }
+        let strips = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cascade sum strips"),
+            size: strip_bytes,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
+        let mut info: Vec<u32> = strips_at.layers.iter().flat_map(|&(base, strip)| [base, strip, 0, 0]).collect();
+        info.resize(255 * 4, 0);
+        let strip_info = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("cascade strip info"),
+            contents: bytemuck::cast_slice(&info),
+            usage: wgpu::BufferUsages::UNIFORM,
+        });
+        // Tilted tile buffers: as many tiles each as one storage binding holds.
+        let per_buf = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) / TILE_BYTES;
         let per_buf = per_buf.max(1) as u32;
-        let tile_bufs: Vec<wgpu::Buffer> = (0..n_tiles.div_ceil(per_buf))
+        let tile_bufs: Vec<wgpu::Buffer> = (0..if tilted { n_tiles.div_ceil(per_buf) } else { 0 })
             .map(|b| {
                 let n = per_buf.min(n_tiles - b * per_buf);
                 dev.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("cascade tiles"),
-                    size: u64::from(n) * u64::from(n_tables) * TILE_BYTES,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE,
+                    size: u64::from(n) * TILE_BYTES,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 })
             })
             .collect();
         // Tile t's table b (the sum where the cascade has no such table:
         // every tile entry point binds all three).
-        let tile_slice = |binding: u32, t: u32, b: u32| {
-            let local = u64::from(t % per_buf);
-            let tb = u64::from(table_of(b).unwrap_or(0));
-            slice(binding, &tile_bufs[(t / per_buf) as usize], (local * u64::from(n_tables) + tb) * TILE_BYTES, TILE_BYTES)
+        // Tile t's table b: its tilted tile (b = 2, cascades with tilted
+        // features), else its view of the sums' strips (every tile entry
+        // point binds both).
+        let tile_slice = |binding: u32, t: u32, b: u32| match tile_bufs.get((t / per_buf) as usize) {
+            Some(buf) if b == 2 && tilted => slice(binding, buf, u64::from(t % per_buf) * TILE_BYTES, TILE_BYTES),
+            _ => slice(binding, &strips, strips_at.tiles.get(t as usize).copied().unwrap_or(0) * 4, TILE_BYTES),
         };
         let table: Vec<u32> = inp
             .tiles
@@ -692,7 +770,7 @@ impl TiledPlan {
         let align = u64::from(limits.min_uniform_buffer_offset_alignment).max(1);
         let slot = (size_of::<Params>() as u64).div_ceil(align) * align;
         let mut slots: Vec<Params> = Vec::new();
-        let base = Params { capacity: inp.capacity, skin_min: inp.skin_min, n_tiles, n_tables, ..Params::default() };
+        let base = Params { capacity: inp.capacity, skin_min: inp.skin_min, n_tiles, ..Params::default() };
         let for_tile = |t: &Tile, p: Params| Params {
             layer: t.layer,
             tx0: t.tx0,
@@ -705,6 +783,7 @@ impl TiledPlan {
             tile_cap: t.gc * t.gr,
             ..p
         };
+        // tile_pack's dispatches, one a tilted tile buffer.
         let pack_slot0 = slots.len();
         for b in 0..tile_bufs.len() as u32 {
             slots.push(Params { tile_base: b * per_buf, ..base });
@@ -768,6 +847,16 @@ impl TiledPlan {
                     (bg(&pipes.pack, &e), n)
                 })
                 .collect();
+            let columns_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("cascade tile columns"),
+                layout: &pipes.columns.get_bind_group_layout(0),
+                entries: &[
+                    entry(2, inp.layers),
+                    entry(17, inp.ii),
+                    entry(18, &strips),
+                    entry(19, &strip_info),
+                ],
+            });
             let first_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize, listed: bool| {
                 let t = i as u32;
                 let mut e = vec![
@@ -836,11 +925,12 @@ impl TiledPlan {
             }
             Ok(Self {
                 n_tiles,
-                n_tables,
                 tile_counts,
                 count_staging,
                 caps: inp.tiles.iter().map(|t| t.gc * t.gr).collect(),
                 pack_bgs,
+                columns_bg,
+                total_cols: inp.total_cols,
                 first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
                 first_bgs,
                 gated,
@@ -852,12 +942,26 @@ impl TiledPlan {
         })?
     }
 
-    /// Copies the tiles out of the integral buffer.
+    /// Finishes the integral images that the pyramid left as row prefix
+    /// sums (`tile_columns`: the squared sums in the integral buffer, the
+    /// sums into the strips that the tiles view), in `enc`.
+    pub fn record_sums(&self, enc: &mut wgpu::CommandEncoder, pipes: &TiledPipes) {
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tile columns"), timestamp_writes: None });
+        let (x, y) = super::gpu::dims(self.total_cols);
+        pass.set_pipeline(&pipes.columns);
+        pass.set_bind_group(0, &self.columns_bg, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Copies the tilted sums into the tiles (`tile_pack`, cascades with
+    /// tilted features; [`Self::record_sums`] fills the sums).
     pub fn record_pack(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
-        pass.set_pipeline(&pipes.pack);
-        for (bg, n) in &self.pack_bgs {
-            pass.set_bind_group(0, bg, &[]);
-            pass.dispatch_workgroups(TILE * TILE / 4 / WG, *n, self.n_tables);
+        if !self.pack_bgs.is_empty() {
+            pass.set_pipeline(&pipes.pack);
+            for (bg, n) in &self.pack_bgs {
+                pass.set_bind_group(0, bg, &[]);
+                pass.dispatch_workgroups(TILE * TILE / 4 / WG, *n, 1);
+            }
         }
     }
 
@@ -945,6 +1049,7 @@ impl TiledPlan {
     ) -> Result<wgpu::CommandEncoder, GpuError> {
         let new_encoder = || gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cascade tiles") });
         let gated = gate.zip(self.gated.as_ref());
+        self.record_sums(&mut enc, pipes);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tiles"), timestamp_writes: None });
             self.record_pack(&mut pass, pipes);
