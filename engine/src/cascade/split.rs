@@ -223,6 +223,7 @@ impl SplitCascade {
         for (w, run) in sent {
             match w.replies.recv().map_err(|_| CascadeError::from(dead(w.cpu))).and_then(|r| r) {
                 Ok((rects, ms)) => {
+                    tracing::debug!(cpu = w.cpu, levels = ?run, ms, "split worker's run");
                     out.extend(rects);
                     self.costs.learn(run, ms);
                 }
