@@ -812,19 +812,53 @@ fn tile_window(li: u32) -> TileWindow {
     return TileWindow(l.first_window + row * l.cols + col, l, col * l.ystep, row * l.ystep, i32((lr * TILE + lc) * l.ystep));
 }
 
-// The first pass of one tile (first's flags), and the skin-gated one.
-@compute @workgroup_size(64)
-fn tile_first(@builtin(global_invocation_id) gid: vec3<u32>) {
-    if gid.x >= params.gc * params.gr { return; }
-    let w = tile_window(gid.x);
-    judge_first(w.i, w.l, w.base, i32(TILE));
+
+// Whether the first window of a grid row's next tile is skipped (the walk
+// of the tile before stopped past its end), one word a grid row of all
+// layers: tile_walk.
+@group(0) @binding(13) var<storage, read_write> row_skip: array<u32>;
+
+// Threads of a tile_walk workgroup: one SIMD row of llvmpipe (a workgroup
+// runs on one thread, and a tile has at most TILE / ystep grid rows).
+const WALK_WG: u32 = 8u;
+
+// The first pass and the scan of one tile in one: OpenCV's walk along each
+// of its grid rows, one invocation a row. A window that fails stage 0
+// (not a flat one) makes the walk skip the next, unevaluated, as
+// `detectMultiScale` does; a window that passes goes to the tile's list.
+// A row goes on where the tile to its left stopped (row_skip): the tiles
+// of a layer are dispatched in order, each a dispatch of its own, so the
+// tile to the left has finished (tiles.rs `TiledPlan::run`). Each lane
+// walks at its own pace, so every pass of the loop evaluates a window in
+// every lane still walking: about 60 % of the windows instead of all.
+@compute @workgroup_size(8)
+fn tile_walk(@builtin(global_invocation_id) gid: vec3<u32>) {
+    if gid.x >= params.gr { return; }
+    let l = layers.layer[params.layer];
+    let lr = gid.x;
+    let row = params.r0 + lr;
+    let g = l.first_row + row;
+    let y = row * l.ystep;
+    var lc = select(0u, row_skip[g], params.c0 != 0u);
+    loop {
+        if lc >= params.gc { break; }
+        let base = i32((lr * TILE + lc) * l.ystep);
+        let vnf = variance_norm(l, base, i32(TILE));
+        let ok = first_stage_passes(l, base, i32(TILE), vnf);
+        let live = vnf != 0.0;
+        if live & ok {
+            tile_append(vec2<u32>(params.layer | (((params.c0 + lc) * l.ystep) << 8u) | (y << 20u), bitcast<u32>(vnf)));
+        }
+        lc += select(1u, 2u, live & !ok);
+    }
+    row_skip[g] = lc - params.gc;
 }
 
 // The skin gate of the tiled passes, per tile: a window that fails it is
 // flagged 0 (as a flat one); the others go to the tile's gate list
 // (counter count_out) as their index in the tile, so that
-// tile_first_listed evaluates them only. (A gated window in tile_first
-// would cost as much as any other: llvmpipe masks a failed lane but still
+// tile_first_listed evaluates them only. (A gated window in a pass over all
+// windows would cost as much as any other: llvmpipe masks a failed lane but still
 // runs its uniform reads.)
 @compute @workgroup_size(64)
 fn tile_gate(@builtin(global_invocation_id) gid: vec3<u32>) {

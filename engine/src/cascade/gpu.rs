@@ -975,11 +975,10 @@ impl GpuCascade {
                     run(format!("tile pack (tilted): {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
                 }
                 run(
-                    format!("tile first: variance + stage 0 on {} windows", plan.total_windows),
-                    &|pass| tp.record_first(pass, pipes),
+                    format!("tile walk: variance + stage 0 along {} rows of {} windows", plan.total_rows, plan.total_windows),
+                    &|pass| tp.record_walk(pass, pipes),
                     &mut out,
                 )?;
-                run(format!("tile scan: {} rows", plan.total_rows), &|pass| tp.record_scan(pass, pipes), &mut out)?;
                 for (p, phase) in pipes.phases.iter().enumerate() {
                     let groups = &phase.groups;
                     let from = groups.first().and_then(|&g| self.groups.get(g)).map_or(0, |g| g.0);

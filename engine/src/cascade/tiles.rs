@@ -51,6 +51,8 @@ use crate::{Gpu, GpuError};
 pub const TILE: u32 = 128;
 const TILE_BYTES: u64 = (TILE * TILE * 4) as u64;
 const WG: u32 = 64;
+/// `WALK_WG` in the shader: a `tile_walk` workgroup's grid rows.
+const WALK_WG: u32 = 8;
 /// First binding of a phase's cascade uniform buffers (`cascade_J`).
 const PHASE_BINDING: u32 = 20;
 
@@ -445,7 +447,7 @@ pub fn tile_layout(c: &Cascade, levels: &[ScaleLevel]) -> (Vec<Tile>, Vec<LayerT
 pub(super) struct TiledPipes {
     pub pack: wgpu::ComputePipeline,
     pub columns: wgpu::ComputePipeline,
-    pub first: wgpu::ComputePipeline,
+    pub walk: wgpu::ComputePipeline,
     pub scan: wgpu::ComputePipeline,
     pub phases: Vec<TilePhase>,
 }
@@ -475,6 +477,8 @@ enum Slot {
 use Slot::{Read, ReadWrite, Uniform};
 
 const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
+const WALK: &[(u32, Slot)] =
+    &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (6, ReadWrite), (7, ReadWrite), (10, Uniform), (12, Uniform), (13, ReadWrite), (14, ReadWrite)];
 const COLUMNS: &[(u32, Slot)] = &[(2, Uniform), (17, ReadWrite), (18, ReadWrite), (19, Uniform)];
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
 const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
@@ -530,7 +534,7 @@ impl TiledPipes {
         Ok(Self {
             pack: pipeline(gpu, module, "tile_pack", PACK)?,
             columns: pipeline(gpu, module, "tile_columns", COLUMNS)?,
-            first: pipeline(gpu, module, "tile_first", FIRST)?,
+            walk: pipeline(gpu, module, "tile_walk", WALK)?,
             scan: pipeline(gpu, module, "tile_scan", SCAN)?,
             phases: phases
                 .into_iter()
@@ -581,9 +585,10 @@ pub(super) struct TiledPlan {
     /// columns of all layers).
     columns_bg: wgpu::BindGroup,
     total_cols: u32,
-    /// Workgroups of each tile's first pass, and its bind groups.
+    /// Workgroups of each tile's gate pass (a workgroup per `WG` windows).
     first_groups: Vec<u32>,
-    first_bgs: Vec<wgpu::BindGroup>,
+    /// Each tile's `tile_walk` bind group and workgroups.
+    walk_bgs: Vec<(wgpu::BindGroup, u32)>,
     /// The skin gate's bind groups, when gated.
     gated: Option<GatedBinds>,
     scan_bg: wgpu::BindGroup,
@@ -754,6 +759,12 @@ impl TiledPlan {
         });
         let n_phases = pipes.phases.len() as u32;
         let storage = wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST;
+        let row_skip = dev.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("cascade row skips"),
+            size: u64::from(inp.total_rows).max(1) * 4,
+            usage: wgpu::BufferUsages::STORAGE,
+            mapped_at_creation: false,
+        });
         let tile_counts = dev.create_buffer(&wgpu::BufferDescriptor {
             label: Some("cascade tile counts"),
             size: u64::from((n_phases + 2) * n_tiles).max(4) * 4,
@@ -789,8 +800,9 @@ impl TiledPlan {
             slots.push(Params { tile_base: b * per_buf, ..base });
         }
         let first_slot0 = slots.len();
-        for t in inp.tiles {
-            slots.push(for_tile(t, base));
+        // (count_out: the tile's list counter, for tile_walk.)
+        for (i, t) in inp.tiles.iter().enumerate() {
+            slots.push(for_tile(t, Params { count_out: i as u32, ..base }));
         }
         // The gate: each tile's pass, then each tile's listed pass.
         let gate_base = (n_phases + 1) * n_tiles;
@@ -857,9 +869,11 @@ impl TiledPlan {
                     entry(19, &strip_info),
                 ],
             });
-            let first_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize, listed: bool| {
+            // The gate's first pass of tile i, on its gate list (lists[1]:
+            // the phases overwrite it later).
+            let listed_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize| {
                 let t = i as u32;
-                let mut e = vec![
+                let e = [
                     pslot(slot),
                     entry(2, inp.layers),
                     entry(3, words0),
@@ -867,14 +881,32 @@ impl TiledPlan {
                     entry(1, inp.ii),
                     tile_slice(10, t, 0),
                     tile_slice(12, t, 2),
+                    entry(5, &inp.lists[1]),
+                    entry(14, &tile_counts),
                 ];
-                if listed {
-                    // The gate list (lists[1]: the phases overwrite it later).
-                    e.extend([entry(5, &inp.lists[1]), entry(14, &tile_counts)]);
-                }
                 bg(pipe, &e)
             };
-            let first_bgs = (0..inp.tiles.len()).map(|i| first_for(&pipes.first, first_slot0 + i, i, false)).collect();
+            let walk_bgs = inp
+                .tiles
+                .iter()
+                .enumerate()
+                .map(|(i, tile)| {
+                    let t = i as u32;
+                    let e = [
+                        pslot(first_slot0 + i),
+                        entry(1, inp.ii),
+                        entry(2, inp.layers),
+                        entry(3, words0),
+                        entry(6, &inp.lists[0]),
+                        entry(7, inp.counts),
+                        tile_slice(10, t, 0),
+                        tile_slice(12, t, 2),
+                        entry(13, &row_skip),
+                        entry(14, &tile_counts),
+                    ];
+                    (bg(&pipes.walk, &e), tile.gr.div_ceil(WALK_WG))
+                })
+                .collect();
             let gated = inp.gate.map(|(g, skin)| GatedBinds {
                 gate: (0..inp.tiles.len())
                     .map(|i| {
@@ -889,7 +921,7 @@ impl TiledPlan {
                         bg(&g.gate, &e)
                     })
                     .collect(),
-                listed: (0..inp.tiles.len()).map(|i| first_for(&g.listed, listed_slot0 + i, i, true)).collect(),
+                listed: (0..inp.tiles.len()).map(|i| listed_for(&g.listed, listed_slot0 + i, i)).collect(),
             });
             let scan_bg = bg(
                 &pipes.scan,
@@ -932,7 +964,7 @@ impl TiledPlan {
                 columns_bg,
                 total_cols: inp.total_cols,
                 first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
-                first_bgs,
+                walk_bgs,
                 gated,
                 scan_bg,
                 phase_bgs,
@@ -965,12 +997,14 @@ impl TiledPlan {
         }
     }
 
-    /// The first pass of every tile.
-    pub fn record_first(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
-        pass.set_pipeline(&pipes.first);
-        for (bg, &groups) in self.first_bgs.iter().zip(&self.first_groups) {
+
+    /// The first pass and the scan of every tile in one (`tile_walk`), the
+    /// tiles of a layer in order, as the walk needs.
+    pub fn record_walk(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
+        pass.set_pipeline(&pipes.walk);
+        for (bg, groups) in &self.walk_bgs {
             pass.set_bind_group(0, bg, &[]);
-            pass.dispatch_workgroups(groups, 1, 1);
+            pass.dispatch_workgroups(*groups, 1, 1);
         }
     }
 
@@ -1055,10 +1089,7 @@ impl TiledPlan {
             self.record_pack(&mut pass, pipes);
             match gated {
                 Some((g, b)) => self.record_gate(&mut pass, g, b),
-                None => {
-                    self.record_first(&mut pass, pipes);
-                    self.record_scan(&mut pass, pipes);
-                }
+                None => self.record_walk(&mut pass, pipes),
             }
         }
         if let Some((g, b)) = gated {
