@@ -88,3 +88,32 @@ fn bad_cpus_are_errors_that_name_them() {
     assert!(s.detect_raw_rgb(&[0; 10], 64, 64, &params()).is_err());
     assert!(s.detect_raw_rgb(&vec![0; 64 * 64 * 3], 64, 64, &params()).unwrap().is_empty());
 }
+
+/// One device searching runs of levels that change from frame to frame, as
+/// a split's workers do: each run's plan is parked and taken up again
+/// (`GpuCascade`'s spare plans, more runs than it keeps), and every run
+/// finds what a fresh device finds at those levels.
+#[test]
+fn runs_of_levels_that_change_keep_their_candidates() {
+    let (Some(gpu), Some(c), Some(shared)) = (test_gpu(), cascade(), shared_dir()) else { return };
+    let img = image::open(shared.join("faces/images/fr_obama3.png")).unwrap().to_rgb8();
+    let (w, h) = img.dimensions();
+    let levels = scale_levels(&c, w, h, &params()).unwrap();
+    let cuts = [3, 5, 3, 7, 9, 11, 3, 5, 11];
+    assert!(levels.len() > 11, "{} levels", levels.len());
+    let mut want = Vec::new();
+    for &cut in &cuts[..6] {
+        let mut fresh = GpuCascade::new(gpu, &c).unwrap();
+        let mut rects = fresh.detect_raw_rgb_levels(gpu, img.as_raw(), w, h, &levels[..cut]).unwrap();
+        rects.sort_unstable();
+        want.push((cut, rects));
+    }
+    let mut one = GpuCascade::new(gpu, &c).unwrap();
+    for &cut in &cuts {
+        let mut got = one.detect_raw_rgb_levels(gpu, img.as_raw(), w, h, &levels[..cut]).unwrap();
+        got.sort_unstable();
+        let expected = &want.iter().find(|(k, _)| *k == cut).unwrap().1;
+        assert_eq!(&got, expected, "levels 0..{cut}");
+    }
+    assert!(want.iter().any(|(_, r)| !r.is_empty()), "some run finds candidates");
+}

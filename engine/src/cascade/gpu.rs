@@ -26,6 +26,9 @@ use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
 
 const WG: u32 = 64;
+/// Plans of other sets of levels a [`GpuCascade`] keeps (see its `spare`).
+pub const SPARE_PLANS: usize = 3;
+
 /// Largest layer side the packed survivor entries hold (12 bits each).
 const MAX_SIDE: u32 = 4095;
 
@@ -411,6 +414,11 @@ pub struct GpuCascade {
     /// The GPU pyramid writing into the plan's integral buffer (rebuilt with
     /// the plan).
     pyramid: Option<Pyramid>,
+    /// The plans (and pyramids) of the last other sets of levels, most
+    /// recent first, at most [`SPARE_PLANS`]: a split detection's runs of
+    /// levels move between frames, and a plan costs about 35 ms to make
+    /// (640x480, lavapipe).
+    spare: Vec<(Plan, Option<Pyramid>)>,
     /// The RGB frame of [`GpuCascade::detect_raw_rgb`] (rebuilt on a size change).
     frame: Option<GpuFrame>,
     /// The fast mode's skin gate, when set ([`GpuCascade::set_skin_gate`]).
@@ -535,6 +543,7 @@ impl GpuCascade {
             module,
             groups,
             plan: None,
+            spare: Vec::new(),
             pyramid: None,
             frame: None,
             gate: None,
@@ -555,6 +564,7 @@ impl GpuCascade {
     pub fn set_skin_gate(&mut self, gpu: &Gpu, gate: Option<SkinGate>) -> Result<(), CascadeError> {
         self.plan = None;
         self.pyramid = None;
+        self.spare.clear();
         self.gate = match (gate, self.gate.take()) {
             (None, _) => None,
             (Some(params), Some(g)) => Some(Gate { params, mask: None, ..g }),
@@ -596,6 +606,17 @@ impl GpuCascade {
         if self.plan.as_ref().is_some_and(|p| p.key == key) {
             return Ok(());
         }
+        // Park the plan in use; take the one of these levels if it is parked.
+        if let Some(old) = self.plan.take() {
+            self.spare.insert(0, (old, self.pyramid.take()));
+        }
+        if let Some(i) = self.spare.iter().position(|(p, _)| p.key == key) {
+            let (plan, pyramid) = self.spare.remove(i);
+            self.plan = Some(plan);
+            self.pyramid = pyramid;
+            return Ok(());
+        }
+        self.spare.truncate(SPARE_PLANS);
         self.pyramid = None;
         let dev = gpu.device();
         if levels.len() > 255 || levels.iter().any(|l| l.width > MAX_SIDE || l.height > MAX_SIDE) {
