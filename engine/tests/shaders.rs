@@ -39,19 +39,25 @@ fn registered_sources_are_the_files() {
 #[test]
 fn frame_readers_share_the_frame_layout() {
     let want = format!("const FRAME_ROW_LOG2: u32 = {}u;", marionette_engine::frame::TEXELS_PER_ROW_LOG2);
-    // WGSL has no includes: each reader declares the accessors, word for word the same.
-    let accessors = |src: &str| -> String {
-        let start = src.find("fn frame_quad(").expect("frame_quad");
-        let end = start + src[start..].find("fn frame_word(").expect("frame_word");
-        let close = end + src[end..].find("\n}\n").expect("end of frame_word");
-        src[start..close].to_owned()
+    // WGSL has no includes: each reader declares the accessors it uses, word
+    // for word as skin.wgsl does (frame_quad in every reader; frame_word
+    // where a reader has it).
+    let func = |src: &str, name: &str| -> Option<String> {
+        let start = src.find(&format!("fn {name}("))?;
+        let close = start + src[start..].find("\n}\n")?;
+        Some(src[start..close].to_owned())
     };
-    let skin = accessors(marionette_engine::shaders::source("skin.wgsl").expect("registered"));
+    let skin = marionette_engine::shaders::source("skin.wgsl").expect("registered");
     for name in ["skin.wgsl", "backproject.wgsl", "pyramid.wgsl"] {
         let src = marionette_engine::shaders::source(name).expect("registered");
         assert!(src.contains("var frame: texture_2d<u32>;"), "{name} reads the frame texture");
         assert!(src.contains(&want), "{name} declares {want}");
-        assert_eq!(accessors(src), skin, "{name}: frame_quad and frame_word as skin.wgsl has them");
+        let quad = func(src, "frame_quad");
+        assert!(quad.is_some(), "{name}: frame_quad");
+        assert_eq!(quad, func(skin, "frame_quad"), "{name}: frame_quad as skin.wgsl has it");
+        if let Some(word) = func(src, "frame_word") {
+            assert_eq!(Some(word), func(skin, "frame_word"), "{name}: frame_word as skin.wgsl has it");
+        }
     }
     let readers = marionette_engine::shaders::ALL.iter().filter(|(_, s)| s.contains("var frame: texture_2d<u32>;")).count();
     assert_eq!(readers, 3, "no other shader reads the frame");
