@@ -15,6 +15,9 @@
 //! their own. Then every pass runs once per tile (its bind group binds the
 //! tile's slices) and each tile keeps its survivors in its own region of the
 //! lists, so that the next pass of a tile reads its own survivors only. The
+//! first is OpenCV's walk along each grid row (`tile_walk`: the window after
+//! a stage-0 failure is skipped, not evaluated; the skin gate's plan runs a
+//! gate, the first pass on its list and the scan instead). The
 //! stage groups after stage 0 run in a few phases ([`tile_phases`]), each
 //! phase binding the uniform buffers of several groups at once, and the
 //! leading stump stages are baked in as straight-line code
