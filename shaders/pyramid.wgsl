@@ -256,7 +256,7 @@ fn row_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
 }
 
 // One invocation per table row of the leading levels, whose chunks of 4
-// output pixels fit two texels (engine/src/pyramid.rs `wide_levels`).
+// output pixels fit two texels (engine/src/pyramid.rs `chunk_fits`).
 @compute @workgroup_size(64)
 fn resize_rows_wide(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let r = row_index(gid, nwg);

@@ -94,8 +94,8 @@ pub struct IntegralTarget {
     /// Whether the pyramid runs the integral's columns pass. Without it the
     /// sum and squared sum tables hold each row's prefix sums (what the
     /// tilted passes read), for the caller to finish: the cascade's tiled
-    /// path does that and writes the sums into its tiles in the same pass
-    /// (`tile_columns` in shaders/cascade.wgsl).
+    /// path does that and writes the sums into the strips its tiles view in
+    /// the same pass (`tile_columns` in shaders/cascade.wgsl).
     pub columns: bool,
 }
 

@@ -209,6 +209,25 @@ fn skin_gate_on_the_gpu_equals_its_cpu_twin() {
         assert_eq!(a, b, "{name} ungated");
         assert_eq!(zero, b, "{name} gated at 0");
     }
+    // One gated device on frames of two sizes in turn: the plan of each
+    // size is parked and taken up again, with the skin mask of its size.
+    let mut gc = GpuCascade::with_space(gpu, &c, IntegralSpace::Tiles).unwrap();
+    let gate = SkinGate::new(FAST_MIN_SKIN).unwrap();
+    gc.set_skin_gate(gpu, Some(gate)).unwrap();
+    let photo = image::open(dir.join("faces/images/feat_multi_face.png")).unwrap().to_rgb8();
+    let crops: Vec<image::RgbImage> =
+        [(0, 0, 400, 260), (40, 10, 300, 240)].iter().map(|&(x, y, w, h)| image::imageops::crop_imm(&photo, x, y, w, h).to_image()).collect();
+    for round in 0..2 {
+        for img in &crops {
+            let (w, h) = img.dimensions();
+            let mut a = gc.detect_raw_rgb(gpu, img.as_raw(), w, h, &p).unwrap();
+            let mut b = cpu::detect_raw_rgb_gated(&c, img.as_raw(), w, h, &p, &gate).unwrap();
+            a.sort_unstable();
+            b.sort_unstable();
+            assert!(!b.is_empty(), "{w}x{h} round {round}");
+            assert_eq!(a, b, "{w}x{h} round {round}: gated, sizes in turn");
+        }
+    }
 }
 
 #[test]

@@ -606,11 +606,15 @@ impl GpuCascade {
         if self.plan.as_ref().is_some_and(|p| p.key == key) {
             return Ok(());
         }
-        // Park the plan in use; take the one of these levels if it is parked.
+        // Park the plan in use; take the one of these levels if it is parked
+        // and binds the skin gate's mask in use (parked plans are dropped
+        // when the mask is replaced, below; this checks its size).
         if let Some(old) = self.plan.take() {
             self.spare.insert(0, (old, self.pyramid.take()));
         }
-        if let Some(i) = self.spare.iter().position(|(p, _)| p.key == key) {
+        let image = levels.first().map_or((0, 0), |l| (l.image_width, l.image_height));
+        let mask_fits = self.gate.as_ref().is_none_or(|g| g.mask.as_ref().is_some_and(|m| (m.width(), m.height()) == image));
+        if let Some(i) = self.spare.iter().position(|(p, _)| p.key == key && mask_fits) {
             let (plan, pyramid) = self.spare.remove(i);
             self.plan = Some(plan);
             self.pyramid = pyramid;
@@ -688,6 +692,8 @@ impl GpuCascade {
             && g.mask.as_ref().is_none_or(|m| (m.width(), m.height()) != image)
         {
             g.mask = Some(SkinMask::new(gpu, image.0, image.1, &g.params.skin)?);
+            // The parked plans bind the mask replaced.
+            self.spare.clear();
         }
         let storage = match self.storage.as_ref() {
             Some(sp) => {
