@@ -245,7 +245,10 @@ fn mid_sq_times_n_gt1(k: u32, f: i32, n: vec2<u32>) -> bool {
     return bl > -2 * f;
 }
 
-// The correctly rounded f32 of 1 / sqrt(n), n > 0 (n < 2^62).
+// RSQRT BEGIN
+// The correctly rounded f32 of 1 / sqrt(n), n > 0 (n < 2^62). On devices
+// with f64 (CPU adapters), engine/src/cascade/gpu.rs `f64_rsqrt_source`
+// puts OpenCV's own double formula here instead, which the CPU twin uses.
 fn rsqrt_rn(n: vec2<u32>) -> f32 {
     let nf = f32(n.y) * 4294967296.0 + f32(n.x);
     var c = bitcast<u32>(inverseSqrt(nf));
@@ -272,6 +275,7 @@ fn rsqrt_rn(n: vec2<u32>) -> f32 {
     }
     return bitcast<f32>(c);
 }
+// RSQRT END
 
 // ---------------------------------------------------------------- features
 

@@ -231,6 +231,11 @@ impl Gpu {
         if adapter.features().contains(wgpu::Features::TIMESTAMP_QUERY) {
             features |= wgpu::Features::TIMESTAMP_QUERY;
         }
+        // f64 where a CPU adapter has it: the cascade's variance factor
+        // (engine::cascade::gpu::f64_rsqrt_source).
+        if adapter.get_info().device_type == wgpu::DeviceType::Cpu && adapter.features().contains(wgpu::Features::SHADER_F64) {
+            features |= wgpu::Features::SHADER_F64;
+        }
 
         // 4. The device and its queue.
         let (device, queue) = adapter

@@ -5,7 +5,9 @@
 //! with everything the window reads inside its tile.
 
 use marionette_engine::cascade::Cascade;
-use marionette_engine::cascade::gpu::{COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, shader_source, stage_words, uniform_stage_groups};
+use marionette_engine::cascade::gpu::{
+    COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, f64_rsqrt_source, shader_source, stage_words, uniform_stage_groups,
+};
 use marionette_engine::cascade::tiles::{
     BAKED_STUMPS, TILE, baked_stage_fns, strip_layout, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
@@ -25,13 +27,14 @@ fn every_specialised_cascade_shader_validates() {
         return;
     }
     files.sort();
-    let validate = |path: &std::path::Path, full: &str| {
+    let validate_with = |path: &std::path::Path, full: &str, caps: naga::valid::Capabilities| {
         let module =
             naga::front::wgsl::parse_str(full).unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default())
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), caps)
             .validate(&module)
             .unwrap_or_else(|e| panic!("{}: {}", path.display(), e.emit_to_string(full)));
     };
+    let validate = |path: &std::path::Path, full: &str| validate_with(path, full, naga::valid::Capabilities::default());
     let mut fitting = 0;
     let mut cooperative = 0;
     for path in &files {
@@ -61,6 +64,10 @@ fn every_specialised_cascade_shader_validates() {
                 let marionette_engine::cascade::tiles::TiledSource { src, bound, windows } =
                     tiled_source(&c, &shader_source(&c).unwrap(), after, &phases).unwrap();
                 validate(path, &src);
+                // CPU adapters with f64 take the variance factor in f64.
+                let f64_src = f64_rsqrt_source(&src).unwrap();
+                assert!(f64_src.contains("sqrt(nd)") && !f64_src.contains("mid_sq_times_n_gt1(2u * m"), "{}", path.display());
+                validate_with(path, &f64_src, naga::valid::Capabilities::FLOAT64);
                 // Haar stump cascades get their leading stages baked; a phase
                 // binds the uniform buffers of its other groups only.
                 let (_, baked) = baked_stage_fns(&c, BAKED_STUMPS);

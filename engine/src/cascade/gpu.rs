@@ -276,6 +276,21 @@ pub(super) fn replace_block(src: &str, name: &str, with: &str) -> Result<String,
     Ok(format!("{}\n{with}{}", &src[..begin], &src[end..]))
 }
 
+/// `src` with the variance factor as OpenCV computes it,
+/// `(float)(1 / sqrt((double)n))` ([`super::cpu::rsqrt_f32`], what the CPU
+/// twin computes), in f64, instead of the shader's exact integer search for
+/// the correctly rounded float (the same float except where OpenCV's double
+/// rounding differs, which no test has met). For CPU adapters with
+/// `SHADER_F64`: on llvmpipe the search's two 96-bit midpoint tests were
+/// about a quarter of the tiled first pass; on a GPU f64 is slow or absent.
+pub fn f64_rsqrt_source(src: &str) -> Result<String, GpuError> {
+    replace_block(
+        src,
+        "RSQRT",
+        "fn rsqrt_rn(n: vec2<u32>) -> f32 {\n    let nd = f64(n.y) * 4294967296.0lf + f64(n.x);\n    return f32(1.0lf / sqrt(nd));\n}\n",
+    )
+}
+
 /// [`stage_groups`], each group cut further where its data
 /// ([`stage_words`]) would not fit one uniform buffer. Fails for a stage
 /// that does not fit alone.
@@ -506,6 +521,11 @@ impl GpuCascade {
         let tiled = match space {
             IntegralSpace::Storage => TiledSource { src: shader_source(cascade)?, bound: Vec::new(), windows: Vec::new() },
             IntegralSpace::Tiles => tiled_source(cascade, &shader_source(cascade)?, &groups, &phases)?,
+        };
+        let tiled = if gpu.report().is_software() && gpu.device().features().contains(wgpu::Features::SHADER_F64) {
+            TiledSource { src: f64_rsqrt_source(&tiled.src)?, ..tiled }
+        } else {
+            tiled
         };
         let src = &tiled.src;
         let t = std::time::Instant::now();
