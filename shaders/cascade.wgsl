@@ -53,11 +53,11 @@ struct Params {
     // tile_pack: tiles in all, the first tile of this dispatch's buffer.
     n_tiles: u32,
     tile_base: u32,
-    _pad4: u32,
-    _pad5: u32,
+    _pad0: u32,
     _pad1: u32,
     _pad2: u32,
     _pad3: u32,
+    _pad4: u32,
 }
 
 struct Layer {
@@ -816,7 +816,6 @@ fn tile_window(li: u32) -> TileWindow {
     return TileWindow(l.first_window + row * l.cols + col, l, col * l.ystep, row * l.ystep, i32((lr * TILE + lc) * l.ystep));
 }
 
-
 // Whether the first window of a grid row's next tile is skipped (the walk
 // of the tile before stopped past its end), one word a grid row of all
 // layers: tile_walk.
@@ -835,7 +834,7 @@ const WALK_WG: u32 = 8u;
 // tile to the left has finished (tiles.rs `TiledPlan::run`). Each lane
 // walks at its own pace, so every pass of the loop evaluates a window in
 // every lane still walking: about 60 % of the windows instead of all.
-@compute @workgroup_size(8)
+@compute @workgroup_size(WALK_WG)
 fn tile_walk(@builtin(global_invocation_id) gid: vec3<u32>) {
     if gid.x >= params.gr { return; }
     let l = layers.layer[params.layer];

@@ -110,10 +110,13 @@ fn ytap(i: u32) -> u32 {
 // sum_off / sq_off, integral.wgsl's later passes finish them.
 @group(0) @binding(8) var<storage, read_write> ii: array<u32>;
 
+// Workgroup sizes: to_gray's, and resize_rows_*'s (one invocation a row).
 const WG: u32 = 256u;
+const ROWS_WG: u32 = 64u;
 
-fn flat_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * WG;
+// The invocation's index in a 2-D dispatch of workgroups of `wg`.
+fn flat_index(gid: vec3<u32>, nwg: vec3<u32>, wg: u32) -> u32 {
+    return gid.x + gid.y * nwg.x * wg;
 }
 
 fn byte_of(w: u32, k: u32) -> u32 {
@@ -143,9 +146,9 @@ fn valid_mask(n: u32, i: u32, k: u32) -> u32 {
 
 // One invocation per gray texel: pixels 16i .. 16i + 15, the 48 RGB bytes of
 // frame texels 3i .. 3i + 2 (the stream is padded to whole texels).
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG)
 fn to_gray(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let i = flat_index(gid, nwg);
+    let i = flat_index(gid, nwg, WG);
     let n = params.width * params.height;
     if (i * 16u >= n) {
         return;
@@ -251,15 +254,11 @@ fn resize_row(r: u32, chunk: u32) {
     }
 }
 
-fn row_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return gid.x + gid.y * nwg.x * 64u;
-}
-
 // One invocation per table row of the leading levels, whose chunks of 4
 // output pixels fit two texels (engine/src/pyramid.rs `chunk_fits`).
-@compute @workgroup_size(64)
+@compute @workgroup_size(ROWS_WG)
 fn resize_rows_wide(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let r = row_index(gid, nwg);
+    let r = flat_index(gid, nwg, ROWS_WG);
     if (r >= params.wide_rows) {
         return;
     }
@@ -267,9 +266,9 @@ fn resize_rows_wide(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_
 }
 
 // One invocation per table row of the other levels, one output pixel a chunk.
-@compute @workgroup_size(64)
+@compute @workgroup_size(ROWS_WG)
 fn resize_rows_narrow(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let r = params.wide_rows + row_index(gid, nwg);
+    let r = params.wide_rows + flat_index(gid, nwg, ROWS_WG);
     if (r >= params.rows) {
         return;
     }

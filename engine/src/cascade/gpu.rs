@@ -116,6 +116,7 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
     }
     w[8] = w.len() as u32;
     let compact = compact_stumps(c);
+    let trees_of = |s: &super::Stage| c.trees.get(s.first_tree as usize..(s.first_tree + s.ntrees) as usize).unwrap_or_default();
     // Whether tree t of a compact cascade is a stump of three rects.
     let three = |t: &super::Tree| {
         c.nodes.get(t.first_node as usize).and_then(|n| c.haar.get(n.feature as usize)).is_some_and(|f| f.weights[2] != 0.0)
@@ -124,11 +125,7 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
         let t = c.stage_threshold_fixed(from + si);
         // Compact records: the stage's stumps of three rects counted in the
         // high half (they come last, see below).
-        let n3 = if compact {
-            c.trees.get(s.first_tree as usize..(s.first_tree + s.ntrees) as usize).map_or(0, |ts| ts.iter().filter(|t| three(t)).count())
-        } else {
-            0
-        };
+        let n3 = if compact { trees_of(s).iter().filter(|t| three(t)).count() } else { 0 };
         w.extend([s.first_tree - t0 as u32, s.ntrees | (n3 as u32) << 16, t as u32, (t >> 32) as u32]);
     }
     if compact {
@@ -145,7 +142,7 @@ pub fn stage_words(c: &Cascade, from: usize, to: usize) -> Vec<u32> {
         // rect of the latter only. The stage sum is exact, so its order
         // does not matter.
         let ordered = stages.iter().flat_map(|s| {
-            let ts = c.trees.get(s.first_tree as usize..(s.first_tree + s.ntrees) as usize).unwrap_or_default();
+            let ts = trees_of(s);
             ts.iter().filter(|t| !three(t)).chain(ts.iter().filter(|t| three(t)))
         });
         for t in ordered {
@@ -522,7 +519,8 @@ impl GpuCascade {
             IntegralSpace::Storage => TiledSource { src: shader_source(cascade)?, bound: Vec::new(), windows: Vec::new() },
             IntegralSpace::Tiles => tiled_source(cascade, &shader_source(cascade)?, &groups, &phases)?,
         };
-        let tiled = if gpu.report().is_software() && gpu.device().features().contains(wgpu::Features::SHADER_F64) {
+        // The context asks for SHADER_F64 on CPU adapters only.
+        let tiled = if gpu.device().features().contains(wgpu::Features::SHADER_F64) {
             TiledSource { src: f64_rsqrt_source(&tiled.src)?, ..tiled }
         } else {
             tiled
@@ -707,7 +705,6 @@ impl GpuCascade {
         let skin_min = self.gate.as_ref().map_or(0, |g| g.params.min_256());
         let p0 = uniform(Params { stage_from: 0, stage_to: 1, capacity, skin_min, ..Params::default() });
         // The gate's mask, for the frame size of these levels.
-        let image = levels.first().map_or((0, 0), |l| (l.image_width, l.image_height));
         if let Some(g) = self.gate.as_mut()
             && g.mask.as_ref().is_none_or(|m| (m.width(), m.height()) != image)
         {
@@ -771,7 +768,7 @@ impl GpuCascade {
                     capacity,
                     total_rows: rows,
                     total_cols: cols_ii,
-                    tables: levels.iter().zip(&offsets).map(|(l, o)| (o.stride, l.height + 1)).collect(),
+                    ii_rows: levels.iter().map(|l| l.height + 1).collect(),
                     layer_tiles: &layer_tiles,
                     skin_min,
                     gate: match self.gate.as_ref() {
@@ -1012,12 +1009,7 @@ impl GpuCascade {
                 let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
                 enc.clear_buffer(&tp.tile_counts, 0, None);
                 gpu.queue().submit(Some(enc.finish()));
-                let t = std::time::Instant::now();
-                let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
-                tp.record_sums(&mut enc, pipes);
-                gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;
-                gpu.wait()?;
-                out.steps.push((format!("tile columns: sums into strips for {} tiles", tp.n_tiles), t.elapsed().as_secs_f64() * 1e3));
+                run(format!("tile columns: sums into strips for {} tiles", tp.n_tiles), &|pass| tp.record_columns(pass, pipes), &mut out)?;
                 if self.cascade.has_tilted {
                     run(format!("tile pack (tilted): {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
                 }

@@ -662,9 +662,8 @@ pub(super) struct TiledInputs<'a> {
     pub capacity: u32,
     pub total_rows: u32,
     pub total_cols: u32,
-    /// Each layer's integral columns and rows (its table's stride and
-    /// `height + 1`).
-    pub tables: Vec<(u32, u32)>,
+    /// Each layer's table rows (`height + 1`).
+    pub ii_rows: Vec<u32>,
     /// Each layer's tile grid ([`tile_layout`]).
     pub layer_tiles: &'a [LayerTiles],
     pub skin_min: u32,
@@ -704,8 +703,7 @@ impl TiledPlan {
         // The sums lie in column strips ([`strip_layout`]); tile buffers
         // hold the tilted sums (cascades with tilted features).
         let tilted = haar && inp.cascade.has_tilted;
-        let ii_rows: Vec<u32> = inp.tables.iter().map(|t| t.1).collect();
-        let strips_at = strip_layout(inp.tiles, inp.layer_tiles, &ii_rows);
+        let strips_at = strip_layout(inp.tiles, inp.layer_tiles, &inp.ii_rows);
         let strip_bytes = (strips_at.words * 4).max(TILE_BYTES);
         let bind_max = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         if strip_bytes > bind_max {
@@ -728,21 +726,18 @@ impl TiledPlan {
             usage: wgpu::BufferUsages::UNIFORM,
         });
         // Tilted tile buffers: as many tiles each as one storage binding holds.
-        let per_buf = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) / TILE_BYTES;
-        let per_buf = per_buf.max(1) as u32;
+        let per_buf = (bind_max / TILE_BYTES).max(1) as u32;
         let tile_bufs: Vec<wgpu::Buffer> = (0..if tilted { n_tiles.div_ceil(per_buf) } else { 0 })
             .map(|b| {
                 let n = per_buf.min(n_tiles - b * per_buf);
                 dev.create_buffer(&wgpu::BufferDescriptor {
                     label: Some("cascade tiles"),
                     size: u64::from(n) * TILE_BYTES,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE,
                     mapped_at_creation: false,
                 })
             })
             .collect();
-        // Tile t's table b (the sum where the cascade has no such table:
-        // every tile entry point binds all three).
         // Tile t's table b: its tilted tile (b = 2, cascades with tilted
         // features), else its view of the sums' strips (every tile entry
         // point binds both).
@@ -862,16 +857,7 @@ impl TiledPlan {
                     (bg(&pipes.pack, &e), n)
                 })
                 .collect();
-            let columns_bg = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("cascade tile columns"),
-                layout: &pipes.columns.get_bind_group_layout(0),
-                entries: &[
-                    entry(2, inp.layers),
-                    entry(17, inp.ii),
-                    entry(18, &strips),
-                    entry(19, &strip_info),
-                ],
-            });
+            let columns_bg = bg(&pipes.columns, &[entry(2, inp.layers), entry(17, inp.ii), entry(18, &strips), entry(19, &strip_info)]);
             // The gate's first pass of tile i, on its gate list (lists[1]:
             // the phases overwrite it later).
             let listed_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize| {
@@ -979,9 +965,8 @@ impl TiledPlan {
 
     /// Finishes the integral images that the pyramid left as row prefix
     /// sums (`tile_columns`: the squared sums in the integral buffer, the
-    /// sums into the strips that the tiles view), in `enc`.
-    pub fn record_sums(&self, enc: &mut wgpu::CommandEncoder, pipes: &TiledPipes) {
-        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tile columns"), timestamp_writes: None });
+    /// sums into the strips that the tiles view).
+    pub fn record_columns(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
         let (x, y) = super::gpu::dims(self.total_cols);
         pass.set_pipeline(&pipes.columns);
         pass.set_bind_group(0, &self.columns_bg, &[]);
@@ -989,7 +974,7 @@ impl TiledPlan {
     }
 
     /// Copies the tilted sums into the tiles (`tile_pack`, cascades with
-    /// tilted features; [`Self::record_sums`] fills the sums).
+    /// tilted features; [`Self::record_columns`] fills the sums).
     pub fn record_pack(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
         if !self.pack_bgs.is_empty() {
             pass.set_pipeline(&pipes.pack);
@@ -999,7 +984,6 @@ impl TiledPlan {
             }
         }
     }
-
 
     /// The first pass and the scan of every tile in one (`tile_walk`), the
     /// tiles of a layer in order, as the walk needs.
@@ -1086,9 +1070,9 @@ impl TiledPlan {
     ) -> Result<wgpu::CommandEncoder, GpuError> {
         let new_encoder = || gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cascade tiles") });
         let gated = gate.zip(self.gated.as_ref());
-        self.record_sums(&mut enc, pipes);
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tiles"), timestamp_writes: None });
+            self.record_columns(&mut pass, pipes);
             self.record_pack(&mut pass, pipes);
             match gated {
                 Some((g, b)) => self.record_gate(&mut pass, g, b),
