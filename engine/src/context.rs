@@ -428,6 +428,10 @@ impl Gpu {
     }
 }
 
+/// How long [`map_read`] still looks for its callback after the queue
+/// went empty.
+const CALLBACK_GRACE: Duration = Duration::from_secs(1);
+
 /// Maps `buffer` (MAP_READ) and copies out its first `size` bytes.
 pub(crate) fn map_read(gpu: &Gpu, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, GpuError> {
     let slice = buffer.slice(..size);
@@ -435,8 +439,17 @@ pub(crate) fn map_read(gpu: &Gpu, buffer: &wgpu::Buffer, size: u64) -> Result<Ve
     slice.map_async(wgpu::MapMode::Read, move |r| {
         let _ = tx.send(r);
     });
-    gpu.wait_until(|| rx.try_recv().ok())?
-        .ok_or_else(|| GpuError::Map("map callback never ran".into()))?
+    let mut got = gpu.wait_until(|| rx.try_recv().ok())?;
+    // Where threads share the device (the tests do), another thread's poll
+    // may have taken this map's callback and run it only after the queue
+    // went empty: give it a moment before calling it missing.
+    let start = Instant::now();
+    while got.is_none() && start.elapsed() < CALLBACK_GRACE {
+        gpu.device.poll(wgpu::PollType::Poll).map_err(|e| GpuError::Poll(e.to_string()))?;
+        std::thread::yield_now();
+        got = rx.try_recv().ok();
+    }
+    got.ok_or_else(|| GpuError::Map("map callback never ran".into()))?
         .map_err(|e| GpuError::Map(e.to_string()))?;
     let bytes = slice.get_mapped_range().map_err(|e| GpuError::Map(e.to_string()))?.to_vec();
     buffer.unmap();
