@@ -7,7 +7,7 @@ face, calcBackProject, the mask ANDed in, CamShift with (EPS | COUNT, 10,
 
     marionette synth -o target/track_bench.y4m --script default \
         --background textured --noise 2 --frames 126
-    python3 engine/benches/opencv_camshift.py --threads 1 target/track_bench.y4m
+    /usr/bin/python3 engine/benches/opencv_camshift.py --threads 1 target/track_bench.y4m
 
 The first 36 frames (the opening rest) are skipped, as the bench does; the
 face window comes from the default Haar cascade on the first frame used.

@@ -4,8 +4,8 @@ on the frames `marionette bench --stages haar` saved (target/haar_bench_WxH.png
 by default), with the same cascade and parameters (scaleFactor 1.1,
 minNeighbors 3, minSize 24), and prints the median ms per frame.
 
-Usage: python3 engine/benches/opencv_cascade.py [--threads N] [--runs R] FRAME.png...
-Needs OpenCV's Python bindings (Debian: python3-opencv; or pip
+Usage: /usr/bin/python3 engine/benches/opencv_cascade.py [--threads N] [--runs R] FRAME.png...
+Needs OpenCV's Python bindings (Debian: python3-opencv, for /usr/bin/python3; or pip
 opencv-python-headless, for local comparison only)."""
 import argparse, statistics, time
 

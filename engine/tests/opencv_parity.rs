@@ -1,10 +1,12 @@
 //! The CPU twins of the pyramid and integral kernels against real OpenCV.
 //!
-//! What this compares against: the `cv2` module that `python3` imports,
-//! through `engine/tests/opencv_reference.py` (CI installs Debian 12's
-//! `python3-opencv`, OpenCV 4.6, in `.ci/setup`; locally `pip install
-//! opencv-python-headless numpy` gives 4.x too, e.g. 4.14). Every output must
-//! be byte-identical:
+//! What this compares against: the `cv2` module of the first of `python3`
+//! (on PATH) and `/usr/bin/python3` that imports it, through
+//! `engine/tests/opencv_reference.py` (CI installs Debian 12's
+//! `python3-opencv`, OpenCV 4.6, for `/usr/bin/python3` in `.ci/setup`; a
+//! `python3` earlier on PATH, such as pyenv's, need not see it; locally `pip
+//! install opencv-python-headless numpy` gives 4.x too, e.g. 4.14). Every
+//! output must be byte-identical:
 //!
 //! - `rgb_to_gray` vs `cv2.cvtColor(.., COLOR_RGB2GRAY)`;
 //! - `resize_linear_exact` vs `cv2.resize(.., INTER_LINEAR_EXACT)` at the
@@ -25,6 +27,10 @@ use marionette_engine::pyramid::cpu::{PyramidParams, levels, resize_linear_exact
 use marionette_engine::testing::{gpu_required, shared_dir};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// Interpreters tried in turn: PATH's, then Debian's, which `.ci/setup`
+/// gives `python3-opencv`.
+const PYTHONS: [&str; 2] = ["python3", "/usr/bin/python3"];
 
 #[derive(Debug)]
 enum Op {
@@ -59,19 +65,27 @@ fn opencv(cases: &[Case]) -> Option<(String, Vec<Vec<u8>>)> {
         std::fs::write(dir.join(format!("in_{i}.bin")), &c.input).unwrap();
     }
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/opencv_reference.py");
-    let out = Command::new("python3").arg(&script).arg(&dir).output();
     let unavailable = |why: String| {
         assert!(!gpu_required(), "OpenCV reference unavailable under CI: {why}");
-        eprintln!("SKIPPED: OpenCV reference unavailable ({why}); pip install opencv-python-headless numpy");
+        eprintln!("SKIPPED: OpenCV reference unavailable ({why}); apt-get install python3-opencv");
         None
     };
-    let out = match out {
-        Ok(o) => o,
-        Err(e) => return unavailable(format!("python3: {e}")),
-    };
-    if out.status.code() == Some(3) {
-        return unavailable(String::from_utf8_lossy(&out.stderr).trim().to_owned());
+    // The first interpreter that imports cv2 (exit status 3 means it does not).
+    let mut why = Vec::new();
+    let mut found = None;
+    for python in PYTHONS {
+        match Command::new(python).arg(&script).arg(&dir).output() {
+            Ok(o) if o.status.code() == Some(3) => {
+                why.push(format!("{python}: {}", String::from_utf8_lossy(&o.stderr).trim()));
+            }
+            Ok(o) => {
+                found = Some(o);
+                break;
+            }
+            Err(e) => why.push(format!("{python}: {e}")),
+        }
     }
+    let Some(out) = found else { return unavailable(why.join("; ")) };
     assert!(out.status.success(), "opencv_reference.py failed: {}", String::from_utf8_lossy(&out.stderr));
     let version = String::from_utf8_lossy(&out.stdout).lines().next().unwrap_or("?").to_owned();
     let results = (0..cases.len()).map(|i| std::fs::read(dir.join(format!("out_{i}.bin"))).unwrap()).collect();
