@@ -1,8 +1,10 @@
 //! What one 32-bit load at a per-invocation address costs on the adapter,
-//! from a storage buffer, a uniform buffer and a texture (one word or four a
-//! texel), against an empty kernel: the cost model behind the engine's
-//! choice of buffers on CPU adapters (on llvmpipe a storage load is a
-//! per-lane loop, a uniform one a plain gather). Then what a branch costs:
+//! from a storage buffer (one word or a vec4), a uniform buffer and a
+//! texture (one word or four a texel), and what a storage store costs (one
+//! word or a vec4), against an empty kernel: the cost model behind the
+//! engine's choice of buffers on CPU adapters (on llvmpipe a storage load is
+//! a per-lane loop, a uniform one a plain gather; stores cost less than
+//! loads). Then what a branch costs:
 //! a heavy block that 7 of 8 batches of 8 lanes skip, or that 7 of 8 lanes
 //! of every batch skip, against every lane running it. Last, one grid as a
 //! direct and as an indirect dispatch, with the process's CPU time. Last,
@@ -36,6 +38,33 @@ fn from_storage(@builtin(global_invocation_id) g: vec3<u32>) {
     var acc = 0u;
     for (var k = 0u; k < 8u; k++) { acc += data[addr(g.x, k) & 0xfffffu]; }
     out[g.x] = acc;
+}
+
+@group(0) @binding(6) var<storage, read> data4: array<vec4<u32>>;
+
+@compute @workgroup_size(64)
+fn from_storage4(@builtin(global_invocation_id) g: vec3<u32>) {
+    var acc = 0u;
+    for (var k = 0u; k < 8u; k++) {
+        let v = data4[addr(g.x, k) & 0x3ffffu];
+        acc += v.x ^ v.y ^ v.z ^ v.w;
+    }
+    out[g.x] = acc;
+}
+
+@group(0) @binding(7) var<storage, read_write> wide: array<u32>;
+@group(0) @binding(8) var<storage, read_write> wide4: array<vec4<u32>>;
+
+@compute @workgroup_size(64)
+fn store_words(@builtin(global_invocation_id) g: vec3<u32>) {
+    for (var k = 0u; k < 8u; k++) { wide[(addr(g.x, k) & 0x3ffffu) * 4u] = g.x + k; }
+    out[g.x] = g.x;
+}
+
+@compute @workgroup_size(64)
+fn store_vec4(@builtin(global_invocation_id) g: vec3<u32>) {
+    for (var k = 0u; k < 8u; k++) { wide4[addr(g.x, k) & 0x3ffffu] = vec4<u32>(g.x + k); }
+    out[g.x] = g.x;
 }
 
 @compute @workgroup_size(64)
@@ -158,14 +187,23 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         usage: wgpu::BufferUsages::STORAGE,
         mapped_at_creation: false,
     });
+    let wide = dev.create_buffer(&wgpu::BufferDescriptor {
+        label: None,
+        size: 4 << 20,
+        usage: wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
     let mut empty_ms = 0.0;
     let mut all_ms = 0.0;
-    let kernels = ["empty", "from_storage", "from_uniform", "from_texture", "from_texture4", "branch_all", "branch_batches", "branch_lanes"];
+    let kernels = ["empty", "from_storage", "from_storage4", "store_words", "store_vec4", "from_uniform", "from_texture", "from_texture4", "branch_all", "branch_batches", "branch_lanes"];
     for entry in kernels {
         let pipeline = gpu.compute_pipeline(entry, &module, entry)?;
         let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: out.as_entire_binding() }];
         match entry {
             "from_storage" => entries.push(wgpu::BindGroupEntry { binding: 1, resource: storage.as_entire_binding() }),
+            "from_storage4" => entries.push(wgpu::BindGroupEntry { binding: 6, resource: storage.as_entire_binding() }),
+            "store_words" => entries.push(wgpu::BindGroupEntry { binding: 7, resource: wide.as_entire_binding() }),
+            "store_vec4" => entries.push(wgpu::BindGroupEntry { binding: 8, resource: wide.as_entire_binding() }),
             "from_uniform" => entries.push(wgpu::BindGroupEntry { binding: 2, resource: uniform.as_entire_binding() }),
             "from_texture" => entries.push(wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) }),
             "from_texture4" => entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&view4) }),
@@ -207,7 +245,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             _ => {
                 let ns = (ms - empty_ms) * 1e6 / f64::from(INVOCATIONS) / 8.0;
-                let what = if entry == "from_texture4" { "fetch of 4 words" } else { "load" };
+                let what = match entry {
+                    "from_texture4" => "fetch of 4 words",
+                    "from_storage4" => "load of 4 words",
+                    "store_words" => "store",
+                    "store_vec4" => "store of 4 words",
+                    _ => "load",
+                };
                 println!("{entry:14} {ms:8.3} ms  {ns:.2} ns a {what} per invocation");
             }
         }

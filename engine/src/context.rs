@@ -236,6 +236,12 @@ impl Gpu {
         if adapter.get_info().device_type == wgpu::DeviceType::Cpu && adapter.features().contains(wgpu::Features::SHADER_F64) {
             features |= wgpu::Features::SHADER_F64;
         }
+        // Subgroups where a CPU adapter has them: the cascade's cooperative
+        // phases add their lanes' sums with subgroupAdd
+        // (engine::cascade::tiles::CoopReduce).
+        if adapter.get_info().device_type == wgpu::DeviceType::Cpu && adapter.features().contains(wgpu::Features::SUBGROUP) {
+            features |= wgpu::Features::SUBGROUP;
+        }
 
         // 4. The device and its queue.
         let (device, queue) = adapter

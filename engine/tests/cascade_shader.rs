@@ -9,7 +9,7 @@ use marionette_engine::cascade::gpu::{
     COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, f64_rsqrt_source, shader_source, stage_words, uniform_stage_groups,
 };
 use marionette_engine::cascade::tiles::{
-    BAKED_STUMPS, TILE, baked_stage_fns, strip_layout, tile_layout, tile_phases, tiled_source, tiles_fit,
+    BAKED_STUMPS, CoopReduce, TILE, baked_stage_fns, strip_layout, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
 use marionette_engine::cascade::{DetectParams, scale_levels};
 
@@ -62,8 +62,17 @@ fn every_specialised_cascade_shader_validates() {
                 assert_eq!(flat, (0..after.len()).collect::<Vec<_>>(), "{}", path.display());
                 assert!(phases.iter().all(|p| !p.is_empty() && p.len() <= budget));
                 let marionette_engine::cascade::tiles::TiledSource { src, bound, windows } =
-                    tiled_source(&c, &shader_source(&c).unwrap(), after, &phases).unwrap();
+                    tiled_source(&c, &shader_source(&c).unwrap(), after, &phases, CoopReduce::Workgroup).unwrap();
                 validate(path, &src);
+                // The cooperative phases with subgroupAdd (CPU adapters whose
+                // subgroups are COOP lanes): the same phases, no workgroup
+                // memory.
+                let sg = tiled_source(&c, &shader_source(&c).unwrap(), after, &phases, CoopReduce::Subgroup).unwrap();
+                assert_eq!((&sg.bound, &sg.windows), (&bound, &windows), "{}", path.display());
+                if windows.contains(&1) {
+                    assert!(sg.src.contains("subgroupAdd") && !sg.src.contains("coop_part"), "{}", path.display());
+                }
+                validate_with(path, &sg.src, naga::valid::Capabilities::SUBGROUP);
                 // CPU adapters with f64 take the variance factor in f64.
                 let f64_src = f64_rsqrt_source(&src).unwrap();
                 assert!(f64_src.contains("sqrt(nd)") && !f64_src.contains("mid_sq_times_n_gt1(2u * m"), "{}", path.display());

@@ -20,7 +20,7 @@ use super::cpu::LayerImages;
 use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
 use super::tiles::{
-    IntegralSpace, TileGate, TiledInputs, TiledPipes, TiledPlan, TiledSource, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
+    CoopReduce, IntegralSpace, TileGate, TiledInputs, TiledPipes, TiledPlan, TiledSource, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
 use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
@@ -517,7 +517,11 @@ impl GpuCascade {
         let phases = tile_phases(groups.len(), phase_budget(gpu));
         let tiled = match space {
             IntegralSpace::Storage => TiledSource { src: shader_source(cascade)?, bound: Vec::new(), windows: Vec::new() },
-            IntegralSpace::Tiles => tiled_source(cascade, &shader_source(cascade)?, &groups, &phases)?,
+            IntegralSpace::Tiles => {
+                let reduce = CoopReduce::for_device(gpu.adapter(), gpu.device());
+                tracing::debug!(?reduce, "cascade: the cooperative phases' reduction");
+                tiled_source(cascade, &shader_source(cascade)?, &groups, &phases, reduce)?
+            }
         };
         // The context asks for SHADER_F64 on CPU adapters only.
         let tiled = if gpu.device().features().contains(wgpu::Features::SHADER_F64) {

@@ -26,7 +26,9 @@
 //! takes one survivor, deals each stage's stumps out to its lanes and adds
 //! their sums, so that a lane no longer runs on for a window of its SIMD
 //! row that is still alive (stages 8-24 of the default cascade at 640x480
-//! on one core: 52 -> 30 ms). The variance test reads its four squared-sum words
+//! on one core: 52 -> 30 ms). Where the workgroup is one subgroup
+//! (llvmpipe), the sums are added by `subgroupAdd` instead of through
+//! workgroup memory ([`CoopReduce`]; 55-61 -> 36-38 ms on another machine). The variance test reads its four squared-sum words
 //! from the storage buffer. The arithmetic is the storage path's, so the
 //! candidates are identical (tested against the CPU twin).
 //!
@@ -267,6 +269,7 @@ pub fn tiled_source(
     src: &str,
     groups: &[(u32, u32)],
     phases: &[Vec<usize>],
+    reduce: CoopReduce,
 ) -> Result<TiledSource, GpuError> {
     use std::fmt::Write as _;
     let bad = |what: &str| GpuError::Shader { label: "cascade".into(), message: format!("{what} markers missing") };
@@ -282,22 +285,39 @@ pub fn tiled_source(
         if coop_phase(cascade, groups, phase, baked) {
             if !coop_vars {
                 coop_vars = true;
-                out.push_str(COOP_VARS);
+                out.push_str(match reduce {
+                    CoopReduce::Workgroup => COOP_VARS,
+                    CoopReduce::Subgroup => COOP_SUBGROUP,
+                });
             }
             let _ = writeln!(out, "fn eval_phase_{p}(l: Layer, base: i32, vnf: f32, lane: u32) -> bool {{");
             for &g in phase {
                 let Some(&(from, to)) = groups.get(g) else { continue };
                 let j = bound[p].len();
                 bound[p].push(g);
-                let _ = writeln!(
-                    out,
-                    "    for (var si = {from}u; si < {to}u; si++) {{\n        coop_part[lane] = coop_stage_{j}(l, base, i32(TILE), vnf, si, lane);\n        if !coop_passes(workgroupUniformLoad(&coop_part), stage_threshold_{j}(si)) {{ return false; }}\n    }}"
-                );
+                let _ = match reduce {
+                    CoopReduce::Workgroup => writeln!(
+                        out,
+                        "    for (var si = {from}u; si < {to}u; si++) {{\n        coop_part[lane] = coop_stage_{j}(l, base, i32(TILE), vnf, si, lane);\n        if !coop_passes(workgroupUniformLoad(&coop_part), stage_threshold_{j}(si)) {{ return false; }}\n    }}"
+                    ),
+                    CoopReduce::Subgroup => writeln!(
+                        out,
+                        "    for (var si = {from}u; si < {to}u; si++) {{\n        if !ge64s(coop_sum(coop_stage_{j}(l, base, i32(TILE), vnf, si, lane)), stage_threshold_{j}(si)) {{ return false; }}\n    }}"
+                    ),
+                };
             }
-            let _ = writeln!(
-                out,
-                "    return true;\n}}\n\n@compute @workgroup_size({COOP})\nfn tile_phase_{p}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {{\n    let e = tile_item(wid.x);\n    if lane == 0u {{ coop_ok = u32(e.ok); }}\n    if workgroupUniformLoad(&coop_ok) == 0u {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y), lane) & (lane == 0u) {{ tile_append(e.item); }}\n}}\n"
-            );
+            let _ = match reduce {
+                CoopReduce::Workgroup => writeln!(
+                    out,
+                    "    return true;\n}}\n\n@compute @workgroup_size({COOP})\nfn tile_phase_{p}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {{\n    let e = tile_item(wid.x);\n    if lane == 0u {{ coop_ok = u32(e.ok); }}\n    if workgroupUniformLoad(&coop_ok) == 0u {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y), lane) & (lane == 0u) {{ tile_append(e.item); }}\n}}\n"
+                ),
+                // No barrier: the workgroup is one subgroup, and every lane
+                // reads the same survivor (its index is the workgroup's).
+                CoopReduce::Subgroup => writeln!(
+                    out,
+                    "    return true;\n}}\n\n@compute @workgroup_size({COOP})\nfn tile_phase_{p}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {{\n    let e = tile_item(wid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y), lane) & (lane == 0u) {{ tile_append(e.item); }}\n}}\n"
+                ),
+            };
             windows[p] = 1;
             continue;
         }
@@ -380,6 +400,49 @@ fn coop_passes(parts: array<vec2<u32>, COOP>, threshold: vec2<u32>) -> bool {
     return ge64s(sum, threshold);
 }
 ";
+
+const COOP_SUBGROUP: &str = "\
+// The cooperative phases with the workgroup one subgroup: the lanes'
+// shares of a stage sum (64-bit two's complement) added by subgroupAdd
+// in three pieces of 24, 24 and 16 bits, each sum of COOP pieces exact in
+// 32 bits, then put together modulo 2^64: the same sum as any order of
+// additions.
+fn coop_sum(part: vec2<u32>) -> vec2<u32> {
+    let c0 = subgroupAdd(part.x & 0xffffffu);
+    let c1 = subgroupAdd((part.x >> 24u) | ((part.y & 0xffffu) << 8u));
+    let c2 = subgroupAdd(part.y >> 16u);
+    return add64(add64(vec2<u32>(c0, 0u), vec2<u32>(c1 << 24u, c1 >> 8u)), vec2<u32>(0u, c2 << 16u));
+}
+";
+
+/// How a cooperative phase ([`coop_phase`]) adds its lanes' shares of a
+/// stage sum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CoopReduce {
+    /// Through workgroup memory, `workgroupUniformLoad` making the verdict
+    /// uniform: any adapter.
+    Workgroup,
+    /// By `subgroupAdd`, without memory or barrier: adapters with
+    /// `Features::SUBGROUP` whose subgroups are exactly [`COOP`] lanes
+    /// (llvmpipe at 256 bits), where the workgroup is one subgroup
+    /// ([`CoopReduce::for_device`]).
+    Subgroup,
+}
+
+impl CoopReduce {
+    /// Subgroup where `adapter` and `device` allow it, else workgroup.
+    pub fn for_device(adapter: &wgpu::Adapter, device: &wgpu::Device) -> Self {
+        let info = adapter.get_info();
+        if device.features().contains(wgpu::Features::SUBGROUP)
+            && info.subgroup_min_size == COOP
+            && info.subgroup_max_size == COOP
+        {
+            Self::Subgroup
+        } else {
+            Self::Workgroup
+        }
+    }
+}
 
 /// What [`tiled_source`] gives.
 #[derive(Debug, Clone)]
