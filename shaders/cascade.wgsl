@@ -741,7 +741,8 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     tiles_out[wid.y * (TILE_WORDS / 4u) + q] = v;
 }
 
-// The integral buffer, writable: tile_columns finishes the squared sums in it.
+// The integral buffer, which holds the row prefixes that the pyramid's rows
+// pass left (tile_columns reads them).
 @group(0) @binding(17) var<storage, read_write> ii_rw: array<u32>;
 // The finished sums of every layer in column strips: strip j of layer k
 // holds its table's columns j * px .. j * px + TILE (px = the tiles' origin
@@ -753,12 +754,15 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
 // windows at most TILE / 2 wide, so px >= TILE / 2).
 @group(0) @binding(18) var<storage, read_write> strips: array<u32>;
 @group(0) @binding(19) var<uniform> strip_info: array<vec4<u32>, 255>;
+// The squared sums in strips of the same layout (the variance test reads
+// them through the tiles' uniform views).
+@group(0) @binding(20) var<storage, read_write> sq_strips: array<u32>;
 
 // The columns pass of the integral images on the tiled path, in place of
 // integral.wgsl's `columns` and of copying the sums into tiles: one
 // invocation per integral column of every layer turns the row prefixes
-// that the pyramid left in `ii` into column sums, writes the squared sums
-// back (the variance test reads them there) and the sums into their strips.
+// that the pyramid left in `ii` into column sums, and writes the sums and
+// the squared sums into their strips.
 @compute @workgroup_size(64)
 fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let c = gid.x + gid.y * nwg.x * WG;
@@ -788,12 +792,13 @@ fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_work
         let i = y * l.stride + x;
         acc_s += ii_rw[l.sum_ofs + i];
         acc_q += ii_rw[l.sq_ofs + i];
-        ii_rw[l.sq_ofs + i] = acc_q;
         if (one) {
             strips[at_hi + y * TILE] = acc_s;
+            sq_strips[at_hi + y * TILE] = acc_q;
         }
         if (two) {
             strips[at_lo + y * TILE] = acc_s;
+            sq_strips[at_lo + y * TILE] = acc_q;
         }
     }
 }

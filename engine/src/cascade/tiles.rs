@@ -28,9 +28,12 @@
 //! row that is still alive (stages 8-24 of the default cascade at 640x480
 //! on one core: 52 -> 30 ms). Where the workgroup is one subgroup
 //! (llvmpipe), the sums are added by `subgroupAdd` instead of through
-//! workgroup memory ([`CoopReduce`]; 55-61 -> 36-38 ms on another machine). The variance test reads its four squared-sum words
-//! from the storage buffer. The arithmetic is the storage path's, so the
-//! candidates are identical (tested against the CPU twin).
+//! workgroup memory ([`CoopReduce`]; 55-61 -> 36-38 ms). The variance test
+//! reads its four squared-sum words through a uniform view too: the columns
+//! pass writes the squared sums into strips of the sums' layout (the walk
+//! 50-61 -> 33-43 ms: on llvmpipe a storage word costs about 10x a uniform
+//! one, `examples/load_costs.rs`). The arithmetic is the storage path's, so
+//! the candidates are identical (tested against the CPU twin).
 //!
 //! The passes over survivor lists are direct dispatches sized by each
 //! tile's count, read back before each pass ([`TiledPlan::run`]): on
@@ -171,10 +174,12 @@ fn ii_sum(l: Layer, p: u32) -> u32 {
     return tile_sum[p >> 2u][p & 3u];
 }
 
-// The squared sum is read by the variance test only (4 words a window, in
-// the first pass): from `ii` itself rather than copied into tiles.
+// The squared sum, read by the variance test only (4 words a window, in
+// the walk): a view of the squared sums' strips, laid out as the sums'.
+@group(0) @binding(21) var<uniform> tile_sq: array<vec4<u32>, 4096>;
+
 fn ii_sq(l: Layer, p: u32) -> u32 {
-    return ii[l.sq_ofs + (params.ty0 + p / TILE) * l.stride + params.tx0 + p % TILE];
+    return tile_sq[p >> 2u][p & 3u];
 }
 
 // The sum or the tilted table's word p.
@@ -543,10 +548,20 @@ enum Slot {
 use Slot::{Read, ReadWrite, Uniform};
 
 const PACK: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (15, Read), (16, ReadWrite)];
-const WALK: &[(u32, Slot)] =
-    &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (6, ReadWrite), (7, ReadWrite), (10, Uniform), (12, Uniform), (13, ReadWrite), (14, ReadWrite)];
-const COLUMNS: &[(u32, Slot)] = &[(2, Uniform), (17, ReadWrite), (18, ReadWrite), (19, Uniform)];
-const FIRST: &[(u32, Slot)] = &[(0, Uniform), (1, Read), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform)];
+const WALK: &[(u32, Slot)] = &[
+    (0, Uniform),
+    (2, Uniform),
+    (3, Uniform),
+    (6, ReadWrite),
+    (7, ReadWrite),
+    (10, Uniform),
+    (12, Uniform),
+    (13, ReadWrite),
+    (14, ReadWrite),
+    (21, Uniform),
+];
+const COLUMNS: &[(u32, Slot)] = &[(2, Uniform), (17, ReadWrite), (18, ReadWrite), (19, Uniform), (20, ReadWrite)];
+const FIRST: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform), (21, Uniform)];
 const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
 const PHASE: &[(u32, Slot)] =
@@ -775,12 +790,18 @@ impl TiledPlan {
                 reason: format!("the tiled sums need {} MiB, the adapter binds at most {} MiB", strip_bytes >> 20, bind_max >> 20),
             });
         }
-        let strips = dev.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("cascade sum strips"),
-            size: strip_bytes,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE,
-            mapped_at_creation: false,
-        });
+        let strip_buffer = |label: &str| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: strip_bytes,
+                usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            })
+        };
+        let strips = strip_buffer("cascade sum strips");
+        // The squared sums in strips of the same layout, which the
+        // variance test reads through uniform views as the sums.
+        let sq_strips = strip_buffer("cascade squared-sum strips");
         let mut info: Vec<u32> = strips_at.layers.iter().flat_map(|&(base, strip)| [base, strip, 0, 0]).collect();
         info.resize(255 * 4, 0);
         let strip_info = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -808,6 +829,7 @@ impl TiledPlan {
             Some(buf) if b == 2 && tilted => slice(binding, buf, u64::from(t % per_buf) * TILE_BYTES, TILE_BYTES),
             _ => slice(binding, &strips, strips_at.tiles.get(t as usize).copied().unwrap_or(0) * 4, TILE_BYTES),
         };
+        let tile_sq = |t: u32| slice(21, &sq_strips, strips_at.tiles.get(t as usize).copied().unwrap_or(0) * 4, TILE_BYTES);
         let table: Vec<u32> = inp
             .tiles
             .iter()
@@ -920,7 +942,10 @@ impl TiledPlan {
                     (bg(&pipes.pack, &e), n)
                 })
                 .collect();
-            let columns_bg = bg(&pipes.columns, &[entry(2, inp.layers), entry(17, inp.ii), entry(18, &strips), entry(19, &strip_info)]);
+            let columns_bg = bg(
+                &pipes.columns,
+                &[entry(2, inp.layers), entry(17, inp.ii), entry(18, &strips), entry(19, &strip_info), entry(20, &sq_strips)],
+            );
             // The gate's first pass of tile i, on its gate list (lists[1]:
             // the phases overwrite it later).
             let listed_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize| {
@@ -930,9 +955,9 @@ impl TiledPlan {
                     entry(2, inp.layers),
                     entry(3, words0),
                     entry(4, inp.flags),
-                    entry(1, inp.ii),
                     tile_slice(10, t, 0),
                     tile_slice(12, t, 2),
+                    tile_sq(t),
                     entry(5, &inp.lists[1]),
                     entry(14, &tile_counts),
                 ];
@@ -946,7 +971,6 @@ impl TiledPlan {
                     let t = i as u32;
                     let e = [
                         pslot(first_slot0 + i),
-                        entry(1, inp.ii),
                         entry(2, inp.layers),
                         entry(3, words0),
                         entry(6, &inp.lists[0]),
@@ -955,6 +979,7 @@ impl TiledPlan {
                         tile_slice(12, t, 2),
                         entry(13, &row_skip),
                         entry(14, &tile_counts),
+                        tile_sq(t),
                     ];
                     (bg(&pipes.walk, &e), tile.gr.div_ceil(WALK_WG))
                 })
@@ -1027,8 +1052,8 @@ impl TiledPlan {
     }
 
     /// Finishes the integral images that the pyramid left as row prefix
-    /// sums (`tile_columns`: the squared sums in the integral buffer, the
-    /// sums into the strips that the tiles view).
+    /// sums (`tile_columns`: the sums and the squared sums into the strips
+    /// that the tiles view).
     pub fn record_columns(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
         let (x, y) = super::gpu::dims(self.total_cols);
         pass.set_pipeline(&pipes.columns);
