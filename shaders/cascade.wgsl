@@ -53,8 +53,10 @@ struct Params {
     // tile_pack: tiles in all, the first tile of this dispatch's buffer.
     n_tiles: u32,
     tile_base: u32,
-    _pad0: u32,
-    _pad1: u32,
+    // tile_columns: where this band's first row of the sum and of the
+    // squared sum lies in its uniform view of `ii` (words).
+    band_sum: u32,
+    band_sq: u32,
     _pad2: u32,
     _pad3: u32,
     _pad4: u32,
@@ -89,7 +91,7 @@ struct Counts {
 }
 
 // layers[0..4] = (n_layers, total_windows, total_rows, total_cols: integral
-// columns, stride each), then Layer structs
+// columns, stride each, which no pass reads now), then Layer structs
 // (at most 255: gpu.rs refuses more). A uniform buffer, for the reason given
 // at `cascade`.
 struct Layers {
@@ -741,9 +743,6 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
     tiles_out[wid.y * (TILE_WORDS / 4u) + q] = v;
 }
 
-// The integral buffer, which holds the row prefixes that the pyramid's rows
-// pass left (tile_columns reads them).
-@group(0) @binding(17) var<storage, read_write> ii_rw: array<u32>;
 // The finished sums of every layer in column strips: strip j of layer k
 // holds its table's columns j * px .. j * px + TILE (px = the tiles' origin
 // pitch, the block's grid columns * ystep) at TILE words a row, from word
@@ -757,48 +756,56 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
 // The squared sums in strips of the same layout (the variance test reads
 // them through the tiles' uniform views).
 @group(0) @binding(20) var<storage, read_write> sq_strips: array<u32>;
+// A band of rows of one layer's row prefixes (the pyramid's rows pass
+// leaves them in `ii`), the sum's and the squared sum's, each a uniform
+// view of `ii`: llvmpipe reads a uniform word for about a tenth of a
+// storage word.
+@group(0) @binding(22) var<uniform> band_sum: array<vec4<u32>, 4096>;
+@group(0) @binding(23) var<uniform> band_sq: array<vec4<u32>, 4096>;
 
 // The columns pass of the integral images on the tiled path, in place of
-// integral.wgsl's `columns` and of copying the sums into tiles: one
-// invocation per integral column of every layer turns the row prefixes
-// that the pyramid left in `ii` into column sums, and writes the sums and
-// the squared sums into their strips.
+// integral.wgsl's `columns` and of copying the sums into tiles, one
+// dispatch a band of rows of a layer (params: layer, rows r0 .. r0 + gr,
+// the band's views at band_sum and band_sq), the bands of a layer in order:
+// one invocation per integral column adds the band's row prefixes to the
+// column sums of the row above it (read back from the strips) and writes
+// the sums and the squared sums into their strips.
 @compute @workgroup_size(64)
-fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    let c = gid.x + gid.y * nwg.x * WG;
-    if (c >= layers.total_cols) {
+fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let l = layers.layer[params.layer];
+    let x = gid.x;
+    if x >= l.stride {
         return;
     }
-    // The layer of column c (layers' columns are in order, stride each).
-    var k = 0u;
-    var x = c;
-    while (k + 1u < layers.n_layers) & (x >= layers.layer[k].stride) {
-        x -= layers.layer[k].stride;
-        k++;
-    }
-    let l = layers.layer[k];
-    let si = strip_info[k];
+    let si = strip_info[params.layer];
     let px = (l.tile_g & 0xffffu) * l.ystep;
     // The strips holding x: j_lo ..= j_hi (none past the last tile's reach).
     let j_hi = min(x / px, l.tiles_x - 1u);
     let j_lo = select(0u, (x - TILE + px) / px, x >= TILE);
     let one = j_lo <= j_hi;
     let two = j_lo < j_hi;
+    if !one {
+        return;
+    }
     let at_hi = si.x + j_hi * si.y + x - j_hi * px;
     let at_lo = si.x + j_lo * si.y + x - j_lo * px;
     var acc_s = 0u;
     var acc_q = 0u;
-    for (var y = 0u; y < l.ii_rows; y++) {
-        let i = y * l.stride + x;
-        acc_s += ii_rw[l.sum_ofs + i];
-        acc_q += ii_rw[l.sq_ofs + i];
-        if (one) {
-            strips[at_hi + y * TILE] = acc_s;
-            sq_strips[at_hi + y * TILE] = acc_q;
-        }
+    if params.r0 > 0u {
+        acc_s = strips[at_hi + (params.r0 - 1u) * TILE];
+        acc_q = sq_strips[at_hi + (params.r0 - 1u) * TILE];
+    }
+    for (var r = 0u; r < params.gr; r++) {
+        let i = params.band_sum + r * l.stride + x;
+        let j = params.band_sq + r * l.stride + x;
+        acc_s += band_sum[i >> 2u][i & 3u];
+        acc_q += band_sq[j >> 2u][j & 3u];
+        let y = (params.r0 + r) * TILE;
+        strips[at_hi + y] = acc_s;
+        sq_strips[at_hi + y] = acc_q;
         if (two) {
-            strips[at_lo + y * TILE] = acc_s;
-            sq_strips[at_lo + y * TILE] = acc_q;
+            strips[at_lo + y] = acc_s;
+            sq_strips[at_lo + y] = acc_q;
         }
     }
 }

@@ -6,10 +6,11 @@
 
 use marionette_engine::cascade::Cascade;
 use marionette_engine::cascade::gpu::{
-    COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, f64_rsqrt_source, shader_source, stage_words, uniform_stage_groups,
+    COMPACT_WORDS, UNIFORM_WORDS, compact_stumps, f64_rsqrt_source, pack_layout, shader_source, stage_words,
+    uniform_stage_groups,
 };
 use marionette_engine::cascade::tiles::{
-    BAKED_STUMPS, CoopReduce, TILE, baked_stage_fns, strip_layout, tile_layout, tile_phases, tiled_source, tiles_fit,
+    BAKED_STUMPS, CoopReduce, TILE, baked_stage_fns, column_bands, strip_layout, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
 use marionette_engine::cascade::{DetectParams, scale_levels};
 
@@ -166,6 +167,28 @@ fn tiles_cover_every_window_once() {
             }
             assert!(seen.iter().all(|&n| n == 1), "{w}x{h} layer {k}: every window in one tile");
             assert_eq!(lt.first as usize, tiles.iter().position(|t| t.layer == k as u32).unwrap());
+        }
+        // The columns pass's bands: every table row of every layer once, in
+        // order, each band's rows inside both of its aligned 64 KiB views,
+        // and no view past the tables by more than 64 KiB.
+        let (offsets, ii_words) = pack_layout(&c, &levels);
+        for align in [16, 256] {
+            let bands = column_bands(&offsets, &ii_rows, align).unwrap();
+            for (k, (o, &rows)) in offsets.iter().zip(&ii_rows).enumerate() {
+                let mine: Vec<_> = bands.iter().filter(|b| b.layer == k as u32).collect();
+                let mut next = 0;
+                for b in &mine {
+                    assert_eq!((b.r0, b.stride), (next, o.stride), "{w}x{h} layer {k}: bands in order");
+                    next += b.rows;
+                    for (view, skew, table) in [(b.sum_view, b.sum_skew, o.sum), (b.sq_view, b.sq_skew, o.sqsum)] {
+                        assert!((view * 4).is_multiple_of(align), "{w}x{h} layer {k}: view {view} aligned to {align}");
+                        assert_eq!(view + u64::from(skew), u64::from(table) + u64::from(b.r0 * b.stride));
+                        assert!(skew + b.rows * b.stride <= TILE * TILE, "{w}x{h} layer {k}: band rows in the view");
+                        assert!(view + u64::from(TILE * TILE) <= ii_words + u64::from(TILE * TILE));
+                    }
+                }
+                assert_eq!(next, rows, "{w}x{h} layer {k}: every table row in a band");
+            }
         }
     }
 }

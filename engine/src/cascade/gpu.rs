@@ -20,7 +20,7 @@ use super::cpu::LayerImages;
 use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
 use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
 use super::tiles::{
-    CoopReduce, IntegralSpace, TileGate, TiledInputs, TiledPipes, TiledPlan, TiledSource, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
+    CoopReduce, IntegralSpace, TILE_BYTES, TileGate, TiledInputs, TiledPipes, TiledPlan, TiledSource, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
 use crate::skin::{Skin, SkinMask};
 use crate::{Gpu, GpuError, GpuFrame};
@@ -357,7 +357,9 @@ pub(super) struct Params {
     pub tile_cap: u32,
     pub n_tiles: u32,
     pub tile_base: u32,
-    pub _pad: [u32; 5],
+    pub band_sum: u32,
+    pub band_sq: u32,
+    pub _pad: [u32; 3],
 }
 
 /// Buffers sized for one frame geometry.
@@ -683,7 +685,13 @@ impl GpuCascade {
         let buf = |label: &str, size: u64, usage: wgpu::BufferUsages| {
             dev.create_buffer(&wgpu::BufferDescriptor { label: Some(label), size: size.max(16), usage, mapped_at_creation: false })
         };
-        let ii = buf("cascade integrals", ii_words * 4, storage);
+        // The tiled columns pass reads the row prefixes through 64 KiB
+        // uniform views of `ii` (tiles.rs `column_bands`), the last of which
+        // may reach past the tables.
+        let ii = match self.tiled {
+            Some(_) => buf("cascade integrals", ii_words * 4 + TILE_BYTES, storage | wgpu::BufferUsages::UNIFORM),
+            None => buf("cascade integrals", ii_words * 4, storage),
+        };
         let layers = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("cascade layers"),
             contents: bytemuck::cast_slice(&meta),
@@ -771,7 +779,7 @@ impl GpuCascade {
                     counts: &counts,
                     capacity,
                     total_rows: rows,
-                    total_cols: cols_ii,
+                    offsets: &offsets,
                     ii_rows: levels.iter().map(|l| l.height + 1).collect(),
                     layer_tiles: &layer_tiles,
                     skin_min,

@@ -10,7 +10,10 @@
 //! a window: every grid window whose origin lies in a tile's block reads only
 //! that tile. The sums are written straight into column strips by the
 //! integral's columns pass (`tile_columns`, [`strip_layout`]), in which
-//! every tile is a contiguous slice that its binding views; `tile_pack`
+//! every tile is a contiguous slice that its binding views; that pass reads
+//! the row prefixes the pyramid left in the packed integral buffer through
+//! uniform views of it too, a band of rows a dispatch ([`column_bands`]:
+//! 59-98 -> 33-47 ms at 640x480 on one core); `tile_pack`
 //! copies the tilted sums out of the packed integral buffer into tiles of
 //! their own. Then every pass runs once per tile (its bind group binds the
 //! tile's slices) and each tile keeps its survivors in its own region of the
@@ -51,13 +54,13 @@ use std::num::NonZeroU64;
 
 use wgpu::util::DeviceExt;
 
-use super::gpu::{Params, replace_block};
+use super::gpu::{LayerOffsets, Params, replace_block};
 use super::{Cascade, FeatureKind, ScaleLevel};
 use crate::{Gpu, GpuError};
 
 /// Side of a tile in words (`TILE` in the shader): 128 x 128 words = 64 KiB.
 pub const TILE: u32 = 128;
-const TILE_BYTES: u64 = (TILE * TILE * 4) as u64;
+pub const TILE_BYTES: u64 = (TILE * TILE * 4) as u64;
 const WG: u32 = 64;
 /// `WALK_WG` in the shader: a `tile_walk` workgroup's grid rows.
 const WALK_WG: u32 = 8;
@@ -560,7 +563,8 @@ const WALK: &[(u32, Slot)] = &[
     (14, ReadWrite),
     (21, Uniform),
 ];
-const COLUMNS: &[(u32, Slot)] = &[(2, Uniform), (17, ReadWrite), (18, ReadWrite), (19, Uniform), (20, ReadWrite)];
+const COLUMNS: &[(u32, Slot)] =
+    &[(0, Uniform), (2, Uniform), (18, ReadWrite), (19, Uniform), (20, ReadWrite), (22, Uniform), (23, Uniform)];
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform), (21, Uniform)];
 const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
@@ -662,10 +666,9 @@ pub(super) struct TiledPlan {
     caps: Vec<u32>,
     /// (bind group, tiles) of each tile buffer's pack dispatch.
     pack_bgs: Vec<(wgpu::BindGroup, u32)>,
-    /// `tile_columns`' bind group and its invocations (the integral
-    /// columns of all layers).
-    columns_bg: wgpu::BindGroup,
-    total_cols: u32,
+    /// `tile_columns`' dispatches, one a band ([`column_bands`]): its bind
+    /// group and workgroups.
+    column_bgs: Vec<(wgpu::BindGroup, u32)>,
     /// Workgroups of each tile's gate pass (a workgroup per `WG` windows).
     first_groups: Vec<u32>,
     /// Each tile's `tile_walk` bind group and workgroups.
@@ -685,6 +688,56 @@ pub(super) struct TiledPlan {
 struct GatedBinds {
     gate: Vec<wgpu::BindGroup>,
     listed: Vec<wgpu::BindGroup>,
+}
+
+/// One dispatch of `tile_columns`: rows `r0 .. r0 + rows` of a layer's
+/// row prefixes, read through two 64 KiB uniform views of `ii` that start
+/// at words `sum_view` and `sq_view` (aligned as uniform offsets must be),
+/// the band's first row `sum_skew` and `sq_skew` words into them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ColumnBand {
+    pub layer: u32,
+    pub stride: u32,
+    pub r0: u32,
+    pub rows: u32,
+    pub sum_view: u64,
+    pub sum_skew: u32,
+    pub sq_view: u64,
+    pub sq_skew: u32,
+}
+
+/// The bands of rows that `tile_columns` takes a dispatch each, every
+/// layer's in order from its first row: as many rows each as both views
+/// hold. `align` is the adapter's uniform offset alignment in bytes. The
+/// last view may reach up to 64 KiB past the tables (`ii` is that much
+/// longer on the tiled path).
+pub fn column_bands(offsets: &[LayerOffsets], ii_rows: &[u32], align: u64) -> Result<Vec<ColumnBand>, GpuError> {
+    let words = u64::from(TILE * TILE);
+    let align_words = (align / 4).max(1);
+    let view = |at: u64| {
+        let v = at / align_words * align_words;
+        (v, (at - v) as u32)
+    };
+    let mut out = Vec::new();
+    for (k, (o, &rows)) in offsets.iter().zip(ii_rows).enumerate() {
+        let stride = u64::from(o.stride);
+        let mut r0 = 0u32;
+        while r0 < rows {
+            let (sum_view, sum_skew) = view(u64::from(o.sum) + u64::from(r0) * stride);
+            let (sq_view, sq_skew) = view(u64::from(o.sqsum) + u64::from(r0) * stride);
+            let fit = (words - u64::from(sum_skew.max(sq_skew))) / stride.max(1);
+            if fit == 0 {
+                return Err(GpuError::Input {
+                    kernel: "cascade",
+                    reason: format!("layer {k}: a table row of {stride} words does not fit a 64 KiB uniform view"),
+                });
+            }
+            let n = (fit as u32).min(rows - r0);
+            out.push(ColumnBand { layer: k as u32, stride: o.stride, r0, rows: n, sum_view, sum_skew, sq_view, sq_skew });
+            r0 += n;
+        }
+    }
+    Ok(out)
 }
 
 /// Where the sums of the tiled path lie ([`strip_layout`]).
@@ -739,7 +792,8 @@ pub(super) struct TiledInputs<'a> {
     pub counts: &'a wgpu::Buffer,
     pub capacity: u32,
     pub total_rows: u32,
-    pub total_cols: u32,
+    /// Each layer's tables in `ii`.
+    pub offsets: &'a [LayerOffsets],
     /// Each layer's table rows (`height + 1`).
     pub ii_rows: Vec<u32>,
     /// Each layer's tile grid ([`tile_layout`]).
@@ -877,6 +931,12 @@ impl TiledPlan {
             tile_cap: t.gc * t.gr,
             ..p
         };
+        // tile_columns' dispatches, one a band.
+        let bands = column_bands(inp.offsets, &inp.ii_rows, align)?;
+        let band_slot0 = slots.len();
+        for b in &bands {
+            slots.push(Params { layer: b.layer, r0: b.r0, gr: b.rows, band_sum: b.sum_skew, band_sq: b.sq_skew, ..base });
+        }
         // tile_pack's dispatches, one a tilted tile buffer.
         let pack_slot0 = slots.len();
         for b in 0..tile_bufs.len() as u32 {
@@ -942,10 +1002,22 @@ impl TiledPlan {
                     (bg(&pipes.pack, &e), n)
                 })
                 .collect();
-            let columns_bg = bg(
-                &pipes.columns,
-                &[entry(2, inp.layers), entry(17, inp.ii), entry(18, &strips), entry(19, &strip_info), entry(20, &sq_strips)],
-            );
+            let column_bgs = bands
+                .iter()
+                .enumerate()
+                .map(|(i, b)| {
+                    let e = [
+                        pslot(band_slot0 + i),
+                        entry(2, inp.layers),
+                        entry(18, &strips),
+                        entry(19, &strip_info),
+                        entry(20, &sq_strips),
+                        slice(22, inp.ii, b.sum_view * 4, TILE_BYTES),
+                        slice(23, inp.ii, b.sq_view * 4, TILE_BYTES),
+                    ];
+                    (bg(&pipes.columns, &e), b.stride.div_ceil(WG))
+                })
+                .collect();
             // The gate's first pass of tile i, on its gate list (lists[1]:
             // the phases overwrite it later).
             let listed_for = |pipe: &wgpu::ComputePipeline, slot: usize, i: usize| {
@@ -1038,8 +1110,7 @@ impl TiledPlan {
                 count_staging,
                 caps: inp.tiles.iter().map(|t| t.gc * t.gr).collect(),
                 pack_bgs,
-                columns_bg,
-                total_cols: inp.total_cols,
+                column_bgs,
                 first_groups: inp.tiles.iter().map(|t| (t.gc * t.gr).div_ceil(WG)).collect(),
                 walk_bgs,
                 gated,
@@ -1055,10 +1126,11 @@ impl TiledPlan {
     /// sums (`tile_columns`: the sums and the squared sums into the strips
     /// that the tiles view).
     pub fn record_columns(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
-        let (x, y) = super::gpu::dims(self.total_cols);
         pass.set_pipeline(&pipes.columns);
-        pass.set_bind_group(0, &self.columns_bg, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+        for (bg, x) in &self.column_bgs {
+            pass.set_bind_group(0, bg, &[]);
+            pass.dispatch_workgroups(*x, 1, 1);
+        }
     }
 
     /// Copies the tilted sums into the tiles (`tile_pack`, cascades with
