@@ -810,6 +810,79 @@ fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>) {
     }
 }
 
+// tile_columns4's views of the strips, four columns a word.
+@group(0) @binding(24) var<storage, read_write> strips4: array<vec4<u32>>;
+@group(0) @binding(25) var<storage, read_write> sq_strips4: array<vec4<u32>>;
+
+// Row r of a band's four table words from column x (uniform views), zero
+// past the table's row (stride words).
+fn band4_sum(r: u32, x: u32, stride: u32) -> vec4<u32> {
+    let i = params.band_sum + r * stride + x;
+    let last = TILE_WORDS - 1u;
+    let v = vec4<u32>(
+        band_sum[i >> 2u][i & 3u],
+        band_sum[min(i + 1u, last) >> 2u][(i + 1u) & 3u],
+        band_sum[min(i + 2u, last) >> 2u][(i + 2u) & 3u],
+        band_sum[min(i + 3u, last) >> 2u][(i + 3u) & 3u],
+    );
+    return select(vec4<u32>(0u), v, vec4<u32>(x) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(stride));
+}
+
+fn band4_sq(r: u32, x: u32, stride: u32) -> vec4<u32> {
+    let i = params.band_sq + r * stride + x;
+    let last = TILE_WORDS - 1u;
+    let v = vec4<u32>(
+        band_sq[i >> 2u][i & 3u],
+        band_sq[min(i + 1u, last) >> 2u][(i + 1u) & 3u],
+        band_sq[min(i + 2u, last) >> 2u][(i + 2u) & 3u],
+        band_sq[min(i + 3u, last) >> 2u][(i + 3u) & 3u],
+    );
+    return select(vec4<u32>(0u), v, vec4<u32>(x) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(stride));
+}
+
+// tile_columns four columns an invocation, for layers whose tiles' origin
+// pitch px is a multiple of 4 (tiles.rs `ColumnBand::quad`): then a strip's
+// first column, its last and every strip position of a column are too, so
+// the four columns x .. x + 3 lie in the same strips, side by side, and go
+// there as one vec4 store each (on llvmpipe a storage store is a per-lane
+// loop, of a word or of a vec4 alike). Columns past the table get zeros.
+@compute @workgroup_size(64)
+fn tile_columns4(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let l = layers.layer[params.layer];
+    let x = 4u * gid.x;
+    if x >= l.stride {
+        return;
+    }
+    let si = strip_info[params.layer];
+    let px = (l.tile_g & 0xffffu) * l.ystep;
+    let j_hi = min(x / px, l.tiles_x - 1u);
+    let j_lo = select(0u, (x - TILE + px) / px, x >= TILE);
+    if j_lo > j_hi {
+        return;
+    }
+    let two = j_lo < j_hi;
+    let at_hi = (si.x + j_hi * si.y + x - j_hi * px) / 4u;
+    let at_lo = (si.x + j_lo * si.y + x - j_lo * px) / 4u;
+    let row = TILE / 4u;
+    var acc_s = vec4<u32>(0u);
+    var acc_q = vec4<u32>(0u);
+    if params.r0 > 0u {
+        acc_s = strips4[at_hi + (params.r0 - 1u) * row];
+        acc_q = sq_strips4[at_hi + (params.r0 - 1u) * row];
+    }
+    for (var r = 0u; r < params.gr; r++) {
+        acc_s += band4_sum(r, x, l.stride);
+        acc_q += band4_sq(r, x, l.stride);
+        let y = (params.r0 + r) * row;
+        strips4[at_hi + y] = acc_s;
+        sq_strips4[at_hi + y] = acc_q;
+        if (two) {
+            strips4[at_lo + y] = acc_s;
+            sq_strips4[at_lo + y] = acc_q;
+        }
+    }
+}
+
 // Window li of this dispatch's tile: its grid index, layer and tile base.
 struct TileWindow {
     i: u32,

@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use marionette_engine::cascade::tiles::{IntegralSpace, tiles_fit};
+use marionette_engine::cascade::tiles::{IntegralSpace, tile_layout, tiles_fit};
 use marionette_engine::cascade::{Cascade, DetectParams, GROUP_EPS, Rect, cpu, gpu::GpuCascade, group_rectangles, iou, scale_levels};
 use marionette_engine::testing::{shared_dir, test_gpu};
 
@@ -223,6 +223,10 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         ("/usr/share/opencv4/haarcascades", "haarcascade_smile.xml", true),
         ("/usr/share/opencv4/haarcascades", "haarcascade_eye_tree_eyeglasses.xml", true),
         ("/usr/share/opencv4/lbpcascades", "lbpcascade_frontalface_improved.xml", false),
+        // A 22-wide window: tiles 106 columns apart, so the tiled columns
+        // pass runs a column an invocation (not tile_columns4's four), as on
+        // the LBP cascade's layers of step 1 (45-wide window).
+        ("/usr/share/opencv4/haarcascades", "haarcascade_upperbody.xml", true),
     ];
     let spaces = [IntegralSpace::Storage, IntegralSpace::Tiles];
     for ((folder, name, tilted), space) in cascades.into_iter().flat_map(|c| spaces.map(|s| (c, s))) {
@@ -235,6 +239,13 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         let c = Cascade::from_file(&path).unwrap();
         assert_eq!(c.has_tilted, tilted, "{name}: tilted features");
         assert!(tiles_fit(&c), "{name}: fits a tile");
+        let (_, per_layer) = tile_layout(&c, &scale_levels(&c, rgb.width(), rgb.height(), &params()).unwrap());
+        // Layers whose tiles lie a multiple of 4 columns apart run
+        // tile_columns4, the others tile_columns: both run here.
+        let quads = per_layer.iter().filter(|lt| lt.pitch % 4 == 0).count();
+        if name.contains("upperbody") || name.contains("lbp") {
+            assert!(quads < per_layer.len(), "{name}: layers for tile_columns");
+        }
         let mut gc = GpuCascade::with_space(gpu, &c, space).unwrap();
         let name = format!("{name} ({space:?})");
         let p = DetectParams { min_size: (0, 0), ..params() };

@@ -173,12 +173,14 @@ fn tiles_cover_every_window_once() {
         // and no view past the tables by more than 64 KiB.
         let (offsets, ii_words) = pack_layout(&c, &levels);
         for align in [16, 256] {
-            let bands = column_bands(&offsets, &ii_rows, align).unwrap();
+            let bands = column_bands(&offsets, &ii_rows, &per_layer, align).unwrap();
             for (k, (o, &rows)) in offsets.iter().zip(&ii_rows).enumerate() {
                 let mine: Vec<_> = bands.iter().filter(|b| b.layer == k as u32).collect();
                 let mut next = 0;
                 for b in &mine {
                     assert_eq!((b.r0, b.stride), (next, o.stride), "{w}x{h} layer {k}: bands in order");
+                    assert_eq!(b.quad, per_layer[k].pitch % 4 == 0);
+                    assert_eq!(per_layer[k].pitch, per_layer[k].block.0 * levels[k].ystep);
                     next += b.rows;
                     for (view, skew, table) in [(b.sum_view, b.sum_skew, o.sum), (b.sq_view, b.sq_skew, o.sqsum)] {
                         assert!((view * 4).is_multiple_of(align), "{w}x{h} layer {k}: view {view} aligned to {align}");

@@ -482,13 +482,15 @@ pub struct Tile {
     pub list_base: u32,
 }
 
-/// A layer's tiles: its first tile, tiles per row, and the grid windows of
-/// a full tile (columns, rows).
+/// A layer's tiles: its first tile, tiles per row, the grid windows of a
+/// full tile (columns, rows), and the integral columns between the origins
+/// of two tiles side by side (`block.0 * ystep`, the strips' pitch).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub struct LayerTiles {
     pub first: u32,
     pub tiles_x: u32,
     pub block: (u32, u32),
+    pub pitch: u32,
 }
 
 /// The tiles of every layer, row by row, and each layer's tile grid. A full
@@ -503,7 +505,7 @@ pub fn tile_layout(c: &Cascade, levels: &[ScaleLevel]) -> (Vec<Tile>, Vec<LayerT
         let block = |win: u32| ((TILE - 1).saturating_sub(win) / step + 1).max(1);
         let (bx, by) = (block(c.window.0), block(c.window.1));
         let (cols, rows) = l.grid();
-        let lt = LayerTiles { first: tiles.len() as u32, tiles_x: cols.div_ceil(bx), block: (bx, by) };
+        let lt = LayerTiles { first: tiles.len() as u32, tiles_x: cols.div_ceil(bx), block: (bx, by), pitch: bx * step };
         for r0 in (0..rows).step_by(by as usize) {
             for c0 in (0..cols).step_by(bx as usize) {
                 let (gc, gr) = (bx.min(cols - c0), by.min(rows - r0));
@@ -521,6 +523,7 @@ pub fn tile_layout(c: &Cascade, levels: &[ScaleLevel]) -> (Vec<Tile>, Vec<LayerT
 pub(super) struct TiledPipes {
     pub pack: wgpu::ComputePipeline,
     pub columns: wgpu::ComputePipeline,
+    pub columns4: wgpu::ComputePipeline,
     pub walk: wgpu::ComputePipeline,
     pub scan: wgpu::ComputePipeline,
     pub phases: Vec<TilePhase>,
@@ -565,6 +568,8 @@ const WALK: &[(u32, Slot)] = &[
 ];
 const COLUMNS: &[(u32, Slot)] =
     &[(0, Uniform), (2, Uniform), (18, ReadWrite), (19, Uniform), (20, ReadWrite), (22, Uniform), (23, Uniform)];
+const COLUMNS4: &[(u32, Slot)] =
+    &[(0, Uniform), (2, Uniform), (19, Uniform), (22, Uniform), (23, Uniform), (24, ReadWrite), (25, ReadWrite)];
 const FIRST: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (3, Uniform), (4, ReadWrite), (10, Uniform), (12, Uniform), (21, Uniform)];
 const GATE: &[(u32, Slot)] = &[(0, Uniform), (2, Uniform), (4, ReadWrite), (6, ReadWrite), (9, Read), (14, ReadWrite)];
 const SCAN: &[(u32, Slot)] = &[(2, Uniform), (4, ReadWrite), (6, ReadWrite), (14, ReadWrite), (15, Read)];
@@ -619,6 +624,7 @@ impl TiledPipes {
         Ok(Self {
             pack: pipeline(gpu, module, "tile_pack", PACK)?,
             columns: pipeline(gpu, module, "tile_columns", COLUMNS)?,
+            columns4: pipeline(gpu, module, "tile_columns4", COLUMNS4)?,
             walk: pipeline(gpu, module, "tile_walk", WALK)?,
             scan: pipeline(gpu, module, "tile_scan", SCAN)?,
             phases: phases
@@ -666,9 +672,9 @@ pub(super) struct TiledPlan {
     caps: Vec<u32>,
     /// (bind group, tiles) of each tile buffer's pack dispatch.
     pack_bgs: Vec<(wgpu::BindGroup, u32)>,
-    /// `tile_columns`' dispatches, one a band ([`column_bands`]): its bind
-    /// group and workgroups.
-    column_bgs: Vec<(wgpu::BindGroup, u32)>,
+    /// `tile_columns`' dispatches, one a band ([`column_bands`]): whether
+    /// it runs `tile_columns4`, its bind group and workgroups.
+    column_bgs: Vec<(bool, wgpu::BindGroup, u32)>,
     /// Workgroups of each tile's gate pass (a workgroup per `WG` windows).
     first_groups: Vec<u32>,
     /// Each tile's `tile_walk` bind group and workgroups.
@@ -693,10 +699,13 @@ struct GatedBinds {
 /// One dispatch of `tile_columns`: rows `r0 .. r0 + rows` of a layer's
 /// row prefixes, read through two 64 KiB uniform views of `ii` that start
 /// at words `sum_view` and `sq_view` (aligned as uniform offsets must be),
-/// the band's first row `sum_skew` and `sq_skew` words into them.
+/// the band's first row `sum_skew` and `sq_skew` words into them. `quad`:
+/// `tile_columns4` takes it, four columns an invocation, because the
+/// layer's strip pitch is a multiple of 4.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct ColumnBand {
     pub layer: u32,
+    pub quad: bool,
     pub stride: u32,
     pub r0: u32,
     pub rows: u32,
@@ -711,7 +720,12 @@ pub struct ColumnBand {
 /// hold. `align` is the adapter's uniform offset alignment in bytes. The
 /// last view may reach up to 64 KiB past the tables (`ii` is that much
 /// longer on the tiled path).
-pub fn column_bands(offsets: &[LayerOffsets], ii_rows: &[u32], align: u64) -> Result<Vec<ColumnBand>, GpuError> {
+pub fn column_bands(
+    offsets: &[LayerOffsets],
+    ii_rows: &[u32],
+    per_layer: &[LayerTiles],
+    align: u64,
+) -> Result<Vec<ColumnBand>, GpuError> {
     let words = u64::from(TILE * TILE);
     let align_words = (align / 4).max(1);
     let view = |at: u64| {
@@ -719,7 +733,8 @@ pub fn column_bands(offsets: &[LayerOffsets], ii_rows: &[u32], align: u64) -> Re
         (v, (at - v) as u32)
     };
     let mut out = Vec::new();
-    for (k, (o, &rows)) in offsets.iter().zip(ii_rows).enumerate() {
+    for (k, ((o, &rows), lt)) in offsets.iter().zip(ii_rows).zip(per_layer).enumerate() {
+        let quad = lt.pitch.is_multiple_of(4);
         let stride = u64::from(o.stride);
         let mut r0 = 0u32;
         while r0 < rows {
@@ -733,7 +748,7 @@ pub fn column_bands(offsets: &[LayerOffsets], ii_rows: &[u32], align: u64) -> Re
                 });
             }
             let n = (fit as u32).min(rows - r0);
-            out.push(ColumnBand { layer: k as u32, stride: o.stride, r0, rows: n, sum_view, sum_skew, sq_view, sq_skew });
+            out.push(ColumnBand { layer: k as u32, quad, stride: o.stride, r0, rows: n, sum_view, sum_skew, sq_view, sq_skew });
             r0 += n;
         }
     }
@@ -932,7 +947,7 @@ impl TiledPlan {
             ..p
         };
         // tile_columns' dispatches, one a band.
-        let bands = column_bands(inp.offsets, &inp.ii_rows, align)?;
+        let bands = column_bands(inp.offsets, &inp.ii_rows, inp.layer_tiles, align)?;
         let band_slot0 = slots.len();
         for b in &bands {
             slots.push(Params { layer: b.layer, r0: b.r0, gr: b.rows, band_sum: b.sum_skew, band_sq: b.sq_skew, ..base });
@@ -1006,16 +1021,18 @@ impl TiledPlan {
                 .iter()
                 .enumerate()
                 .map(|(i, b)| {
+                    let (s, q) = if b.quad { (24, 25) } else { (18, 20) };
                     let e = [
                         pslot(band_slot0 + i),
                         entry(2, inp.layers),
-                        entry(18, &strips),
+                        entry(s, &strips),
                         entry(19, &strip_info),
-                        entry(20, &sq_strips),
+                        entry(q, &sq_strips),
                         slice(22, inp.ii, b.sum_view * 4, TILE_BYTES),
                         slice(23, inp.ii, b.sq_view * 4, TILE_BYTES),
                     ];
-                    (bg(&pipes.columns, &e), b.stride.div_ceil(WG))
+                    let (pipe, cols) = if b.quad { (&pipes.columns4, b.stride.div_ceil(4)) } else { (&pipes.columns, b.stride) };
+                    (b.quad, bg(pipe, &e), cols.div_ceil(WG))
                 })
                 .collect();
             // The gate's first pass of tile i, on its gate list (lists[1]:
@@ -1126,8 +1143,12 @@ impl TiledPlan {
     /// sums (`tile_columns`: the sums and the squared sums into the strips
     /// that the tiles view).
     pub fn record_columns(&self, pass: &mut wgpu::ComputePass<'_>, pipes: &TiledPipes) {
-        pass.set_pipeline(&pipes.columns);
-        for (bg, x) in &self.column_bgs {
+        let mut set = None;
+        for (quad, bg, x) in &self.column_bgs {
+            if set != Some(*quad) {
+                pass.set_pipeline(if *quad { &pipes.columns4 } else { &pipes.columns });
+                set = Some(*quad);
+            }
             pass.set_bind_group(0, bg, &[]);
             pass.dispatch_workgroups(*x, 1, 1);
         }
