@@ -814,30 +814,25 @@ fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>) {
 @group(0) @binding(24) var<storage, read_write> strips4: array<vec4<u32>>;
 @group(0) @binding(25) var<storage, read_write> sq_strips4: array<vec4<u32>>;
 
-// Row r of a band's four table words from column x (uniform views), zero
-// past the table's row (stride words).
-fn band4_sum(r: u32, x: u32, stride: u32) -> vec4<u32> {
-    let i = params.band_sum + r * stride + x;
-    let last = TILE_WORDS - 1u;
-    let v = vec4<u32>(
-        band_sum[i >> 2u][i & 3u],
-        band_sum[min(i + 1u, last) >> 2u][(i + 1u) & 3u],
-        band_sum[min(i + 2u, last) >> 2u][(i + 2u) & 3u],
-        band_sum[min(i + 3u, last) >> 2u][(i + 3u) & 3u],
-    );
-    return select(vec4<u32>(0u), v, vec4<u32>(x) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(stride));
+// Row r of a band's four table words from column x, of the sum and of the
+// squared sum (uniform views), zero past the table's row (stride words).
+struct Band4 {
+    s: vec4<u32>,
+    q: vec4<u32>,
 }
 
-fn band4_sq(r: u32, x: u32, stride: u32) -> vec4<u32> {
-    let i = params.band_sq + r * stride + x;
+fn band4(r: u32, x: u32, stride: u32) -> Band4 {
     let last = TILE_WORDS - 1u;
-    let v = vec4<u32>(
-        band_sq[i >> 2u][i & 3u],
-        band_sq[min(i + 1u, last) >> 2u][(i + 1u) & 3u],
-        band_sq[min(i + 2u, last) >> 2u][(i + 2u) & 3u],
-        band_sq[min(i + 3u, last) >> 2u][(i + 3u) & 3u],
-    );
-    return select(vec4<u32>(0u), v, vec4<u32>(x) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(stride));
+    var s = vec4<u32>(0u);
+    var q = vec4<u32>(0u);
+    for (var k = 0u; k < 4u; k++) {
+        let i = min(params.band_sum + r * stride + x + k, last);
+        let j = min(params.band_sq + r * stride + x + k, last);
+        s[k] = band_sum[i >> 2u][i & 3u];
+        q[k] = band_sq[j >> 2u][j & 3u];
+    }
+    let inside = vec4<u32>(x) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(stride);
+    return Band4(select(vec4<u32>(0u), s, inside), select(vec4<u32>(0u), q, inside));
 }
 
 // tile_columns four columns an invocation, for layers whose tiles' origin
@@ -871,8 +866,9 @@ fn tile_columns4(@builtin(global_invocation_id) gid: vec3<u32>) {
         acc_q = sq_strips4[at_hi + (params.r0 - 1u) * row];
     }
     for (var r = 0u; r < params.gr; r++) {
-        acc_s += band4_sum(r, x, l.stride);
-        acc_q += band4_sq(r, x, l.stride);
+        let b = band4(r, x, l.stride);
+        acc_s += b.s;
+        acc_q += b.q;
         let y = (params.r0 + r) * row;
         strips4[at_hi + y] = acc_s;
         sq_strips4[at_hi + y] = acc_q;

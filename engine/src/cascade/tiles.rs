@@ -303,29 +303,26 @@ pub fn tiled_source(
                 let Some(&(from, to)) = groups.get(g) else { continue };
                 let j = bound[p].len();
                 bound[p].push(g);
-                let _ = match reduce {
-                    CoopReduce::Workgroup => writeln!(
-                        out,
-                        "    for (var si = {from}u; si < {to}u; si++) {{\n        coop_part[lane] = coop_stage_{j}(l, base, i32(TILE), vnf, si, lane);\n        if !coop_passes(workgroupUniformLoad(&coop_part), stage_threshold_{j}(si)) {{ return false; }}\n    }}"
-                    ),
-                    CoopReduce::Subgroup => writeln!(
-                        out,
-                        "    for (var si = {from}u; si < {to}u; si++) {{\n        if !ge64s(coop_sum(coop_stage_{j}(l, base, i32(TILE), vnf, si, lane)), stage_threshold_{j}(si)) {{ return false; }}\n    }}"
-                    ),
+                let stage = format!("coop_stage_{j}(l, base, i32(TILE), vnf, si, lane)");
+                let threshold = format!("stage_threshold_{j}(si)");
+                let fails = match reduce {
+                    CoopReduce::Workgroup => {
+                        format!("coop_part[lane] = {stage};\n        if !coop_passes(workgroupUniformLoad(&coop_part), {threshold})")
+                    }
+                    CoopReduce::Subgroup => format!("if !ge64s(coop_sum({stage}), {threshold})"),
                 };
+                let _ = writeln!(out, "    for (var si = {from}u; si < {to}u; si++) {{\n        {fails} {{ return false; }}\n    }}");
             }
-            let _ = match reduce {
-                CoopReduce::Workgroup => writeln!(
-                    out,
-                    "    return true;\n}}\n\n@compute @workgroup_size({COOP})\nfn tile_phase_{p}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {{\n    let e = tile_item(wid.x);\n    if lane == 0u {{ coop_ok = u32(e.ok); }}\n    if workgroupUniformLoad(&coop_ok) == 0u {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y), lane) & (lane == 0u) {{ tile_append(e.item); }}\n}}\n"
-                ),
+            let guard = match reduce {
+                CoopReduce::Workgroup => "if lane == 0u { coop_ok = u32(e.ok); }\n    if workgroupUniformLoad(&coop_ok) == 0u { return; }",
                 // No barrier: the workgroup is one subgroup, and every lane
                 // reads the same survivor (its index is the workgroup's).
-                CoopReduce::Subgroup => writeln!(
-                    out,
-                    "    return true;\n}}\n\n@compute @workgroup_size({COOP})\nfn tile_phase_{p}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {{\n    let e = tile_item(wid.x);\n    if !e.ok {{ return; }}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y), lane) & (lane == 0u) {{ tile_append(e.item); }}\n}}\n"
-                ),
+                CoopReduce::Subgroup => "if !e.ok { return; }",
             };
+            let _ = writeln!(
+                out,
+                "    return true;\n}}\n\n@compute @workgroup_size({COOP})\nfn tile_phase_{p}(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) lane: u32) {{\n    let e = tile_item(wid.x);\n    {guard}\n    if eval_phase_{p}(e.l, e.base, bitcast<f32>(e.item.y), lane) & (lane == 0u) {{ tile_append(e.item); }}\n}}\n"
+            );
             windows[p] = 1;
             continue;
         }
