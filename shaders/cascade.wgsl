@@ -840,7 +840,8 @@ fn band4(r: u32, x: u32, stride: u32) -> Band4 {
 // first column, its last and every strip position of a column are too, so
 // the four columns x .. x + 3 lie in the same strips, side by side, and go
 // there as one vec4 store each (on llvmpipe a storage store is a per-lane
-// loop, of a word or of a vec4 alike). Columns past the table get zeros.
+// loop, and a vec4 costs about twice a word: examples/load_costs.rs).
+// Columns past the table get zeros.
 @compute @workgroup_size(64)
 fn tile_columns4(@builtin(global_invocation_id) gid: vec3<u32>) {
     let l = layers.layer[params.layer];
