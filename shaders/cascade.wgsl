@@ -763,6 +763,24 @@ fn tile_pack(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_in
 @group(0) @binding(22) var<uniform> band_sum: array<vec4<u32>, 4096>;
 @group(0) @binding(23) var<uniform> band_sq: array<vec4<u32>, 4096>;
 
+// Where integral column x of layer k lies in its strips: in one (some) or
+// two (two), at words hi (strip j_hi) and lo (strip j_lo) of their first
+// rows; in none past the last tile's reach.
+struct StripAt {
+    some: bool,
+    two: bool,
+    hi: u32,
+    lo: u32,
+}
+
+fn strip_at(l: Layer, k: u32, x: u32) -> StripAt {
+    let si = strip_info[k];
+    let px = (l.tile_g & 0xffffu) * l.ystep;
+    let j_hi = min(x / px, l.tiles_x - 1u);
+    let j_lo = select(0u, (x - TILE + px) / px, x >= TILE);
+    return StripAt(j_lo <= j_hi, j_lo < j_hi, si.x + j_hi * si.y + x - j_hi * px, si.x + j_lo * si.y + x - j_lo * px);
+}
+
 // The columns pass of the integral images on the tiled path, in place of
 // integral.wgsl's `columns` and of copying the sums into tiles, one
 // dispatch a band of rows of a layer (params: layer, rows r0 .. r0 + gr,
@@ -777,23 +795,15 @@ fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>) {
     if x >= l.stride {
         return;
     }
-    let si = strip_info[params.layer];
-    let px = (l.tile_g & 0xffffu) * l.ystep;
-    // The strips holding x: j_lo ..= j_hi (none past the last tile's reach).
-    let j_hi = min(x / px, l.tiles_x - 1u);
-    let j_lo = select(0u, (x - TILE + px) / px, x >= TILE);
-    let one = j_lo <= j_hi;
-    let two = j_lo < j_hi;
-    if !one {
+    let at = strip_at(l, params.layer, x);
+    if !at.some {
         return;
     }
-    let at_hi = si.x + j_hi * si.y + x - j_hi * px;
-    let at_lo = si.x + j_lo * si.y + x - j_lo * px;
     var acc_s = 0u;
     var acc_q = 0u;
     if params.r0 > 0u {
-        acc_s = strips[at_hi + (params.r0 - 1u) * TILE];
-        acc_q = sq_strips[at_hi + (params.r0 - 1u) * TILE];
+        acc_s = strips[at.hi + (params.r0 - 1u) * TILE];
+        acc_q = sq_strips[at.hi + (params.r0 - 1u) * TILE];
     }
     for (var r = 0u; r < params.gr; r++) {
         let i = params.band_sum + r * l.stride + x;
@@ -801,11 +811,11 @@ fn tile_columns(@builtin(global_invocation_id) gid: vec3<u32>) {
         acc_s += band_sum[i >> 2u][i & 3u];
         acc_q += band_sq[j >> 2u][j & 3u];
         let y = (params.r0 + r) * TILE;
-        strips[at_hi + y] = acc_s;
-        sq_strips[at_hi + y] = acc_q;
-        if (two) {
-            strips[at_lo + y] = acc_s;
-            sq_strips[at_lo + y] = acc_q;
+        strips[at.hi + y] = acc_s;
+        sq_strips[at.hi + y] = acc_q;
+        if (at.two) {
+            strips[at.lo + y] = acc_s;
+            sq_strips[at.lo + y] = acc_q;
         }
     }
 }
@@ -849,16 +859,12 @@ fn tile_columns4(@builtin(global_invocation_id) gid: vec3<u32>) {
     if x >= l.stride {
         return;
     }
-    let si = strip_info[params.layer];
-    let px = (l.tile_g & 0xffffu) * l.ystep;
-    let j_hi = min(x / px, l.tiles_x - 1u);
-    let j_lo = select(0u, (x - TILE + px) / px, x >= TILE);
-    if j_lo > j_hi {
+    let at = strip_at(l, params.layer, x);
+    if !at.some {
         return;
     }
-    let two = j_lo < j_hi;
-    let at_hi = (si.x + j_hi * si.y + x - j_hi * px) / 4u;
-    let at_lo = (si.x + j_lo * si.y + x - j_lo * px) / 4u;
+    let at_hi = at.hi / 4u;
+    let at_lo = at.lo / 4u;
     let row = TILE / 4u;
     var acc_s = vec4<u32>(0u);
     var acc_q = vec4<u32>(0u);
@@ -873,7 +879,7 @@ fn tile_columns4(@builtin(global_invocation_id) gid: vec3<u32>) {
         let y = (params.r0 + r) * row;
         strips4[at_hi + y] = acc_s;
         sq_strips4[at_hi + y] = acc_q;
-        if (two) {
+        if (at.two) {
             strips4[at_lo + y] = acc_s;
             sq_strips4[at_lo + y] = acc_q;
         }
