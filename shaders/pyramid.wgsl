@@ -45,7 +45,8 @@ struct Params {
     // levels resize_rows_wide takes (the rest: resize_rows_narrow).
     rows: u32,
     wide_rows: u32,
-    _pad0: u32,
+    // The leading levels resize_strips_wide takes.
+    wide_levels: u32,
     _pad1: u32,
     _pad2: u32,
 }
@@ -273,4 +274,226 @@ fn resize_rows_narrow(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(nu
         return;
     }
     resize_row(r, 1u);
+}
+
+// ------------------------------------------------ the cascade's tiled sums
+// The cascade's tiled path on CPU adapters (engine/src/cascade/tiles.rs)
+// reads each level's finished integral sums and squared sums from column
+// strips (`strips` in shaders/cascade.wgsl). resize_strips_* make them
+// straight from the gray frame in one pass, in place of resize_rows_* and
+// the cascade's tile_columns: the row prefixes never go to memory. One
+// workgroup of STRIP_WG lanes a level walks its table STRIP_CHUNK columns
+// at a time, four columns a lane, each chunk from the top row down: per row
+// the lanes resize their four pixels, a scan across the lanes (lane_scan)
+// gives the row's prefix sums, and each lane adds them to its columns' sums,
+// which it keeps in registers and stores into the strips, a vec4 a strip.
+// The row prefix at a chunk's last column carries to the next chunk
+// through `carries`. CPU twin: the rows and columns passes of
+// engine/src/integral/cpu.rs over resize_linear_exact's image.
+
+// The sums' and the squared sums' strips (the cascade's `strips` and
+// `sq_strips`), four words an element: used for levels whose strips lie a
+// multiple of 4 columns apart (tiles.rs `StripTarget`), so that a lane's
+// four columns lie side by side in each strip that holds them.
+@group(0) @binding(9) var<storage, read_write> strips4: array<vec4<u32>>;
+@group(0) @binding(10) var<storage, read_write> sq_strips4: array<vec4<u32>>;
+// Per level: its first strip's first word, the words of a strip, the
+// strips' column pitch px, and how many strips it has.
+@group(0) @binding(11) var<uniform> strip_geo: array<vec4<u32>, 255>;
+// Per table row of every level (its row_start + y): the sum's and the
+// squared sum's row prefix at the last column of the chunk made last
+// (lane 0 writes it and reads it back for the next chunk).
+@group(0) @binding(12) var<storage, read_write> carries: array<vec2<u32>>;
+
+// The cascade's tile side (TILE in shaders/cascade.wgsl): a strip's width.
+const STRIP_TILE: u32 = 128u;
+const STRIP_WG: u32 = 8u;
+const STRIP_CHUNK: u32 = 4u * STRIP_WG;
+
+// A scan across a workgroup's lanes: each lane's inclusive prefix, and the
+// last lane's (the whole workgroup's sum), which every lane gets.
+struct LaneScan {
+    incl: vec2<u32>,
+    total: vec2<u32>,
+}
+
+// LANE SCAN BEGIN
+// The scan across a workgroup's STRIP_WG lanes, through workgroup memory.
+// engine/src/pyramid.rs `subgroup_scan_source` puts subgroup shuffles here
+// where the workgroup is one subgroup (llvmpipe at 256 bits): on llvmpipe a
+// workgroup-memory read is a per-lane loop, a shuffle a vector permute.
+var<workgroup> scan_wg: array<vec2<u32>, STRIP_WG>;
+
+// The lane's index in the scan's order.
+fn lane_of(li: u32) -> u32 {
+    return li;
+}
+
+// The inclusive prefix sums of v over the lanes 0 ..= lane, and their sum.
+fn lane_scan(v: vec2<u32>, lane: u32) -> LaneScan {
+    var s = v;
+    for (var d = 1u; d < STRIP_WG; d <<= 1u) {
+        scan_wg[lane] = s;
+        workgroupBarrier();
+        let left = scan_wg[(lane + STRIP_WG - d) % STRIP_WG];
+        workgroupBarrier();
+        s += select(vec2<u32>(0u), left, lane >= d);
+    }
+    scan_wg[lane] = s;
+    workgroupBarrier();
+    let total = scan_wg[STRIP_WG - 1u];
+    workgroupBarrier();
+    return LaneScan(s, total);
+}
+// LANE SCAN END
+
+// Where table column x (a multiple of 4) of a level lies in its strips, as
+// vec4 indices of their first rows: in one strip (some) or two (two) or, past
+// the last strip's reach, none. The twin of cascade.wgsl's strip_at.
+struct StripCols {
+    some: bool,
+    two: bool,
+    hi: u32,
+    lo: u32,
+}
+
+fn strip_cols(geo: vec4<u32>, x: u32) -> StripCols {
+    let px = geo.z;
+    let j_hi = min(x / px, geo.w - 1u);
+    let j_lo = select(0u, (x - STRIP_TILE + px) / px, x >= STRIP_TILE);
+    let hi = geo.x + j_hi * geo.y + x - j_hi * px;
+    let lo = geo.x + j_lo * geo.y + x - j_lo * px;
+    return StripCols(j_lo <= j_hi, j_lo < j_hi, hi / 4u, lo / 4u);
+}
+
+// A level's x taps of pixels x0 .. x0 + 3 decoded: each one's first
+// sample's offset and its weight c1 (resize_row's arithmetic).
+struct Taps4 {
+    off: vec4<u32>,
+    c1: vec4<u32>,
+}
+
+fn taps4(lv: Level, x0: u32) -> Taps4 {
+    var off = vec4<u32>(0u);
+    var c1 = vec4<u32>(0u);
+    for (var k = 0u; k < 4u; k++) {
+        let t = xtap(lv.tap_off + min(x0 + k, lv.width - 1u));
+        let kind = t >> 25u;
+        off[k] = select(t & 0xffffu, 0u, kind == TAP_FIRST);
+        c1[k] = select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP);
+    }
+    return Taps4(off, c1);
+}
+
+// Pixels x0 .. x0 + 3 of resized row y (0 past the level's width), from
+// source rows r0 and r1 weighted by cy. `wide` (a literal at each call):
+// the four pixels' samples lie in the two texels from the first one's on
+// (chunk_fits), else each pixel fetches its own two.
+fn resized4(lv: Level, t: Taps4, x0: u32, y: u32, wide: bool) -> vec4<u32> {
+    let yt = ytap(lv.ytap_off + y);
+    let ykind = yt >> 25u;
+    let ylerp = ykind == TAP_LERP;
+    let r0 = select(select(0u, params.height - 1u, ykind == TAP_LAST), yt & 0xffffu, ylerp);
+    let cy = select(0u, (yt >> 16u) & 0x1ffu, ylerp);
+    let r1 = min(r0 + 1u, params.height - 1u);
+    let b0 = r0 * params.width;
+    let b1 = r1 * params.width;
+    var a_lo = gray_quad((b0 + t.off.x) >> 4u);
+    var a_hi = gray_quad(((b0 + t.off.x) >> 4u) + 1u);
+    var c_lo = gray_quad((b1 + t.off.x) >> 4u);
+    var c_hi = gray_quad(((b1 + t.off.x) >> 4u) + 1u);
+    var v = vec4<u32>(0u);
+    for (var k = 0u; k < 4u; k++) {
+        let q0 = select((b0 + t.off[k]) >> 4u, (b0 + t.off.x) >> 4u, wide);
+        let q1 = select((b1 + t.off[k]) >> 4u, (b1 + t.off.x) >> 4u, wide);
+        if (!wide) & (k > 0u) {
+            a_lo = gray_quad(q0);
+            a_hi = gray_quad(q0 + 1u);
+            c_lo = gray_quad(q1);
+            c_hi = gray_quad(q1 + 1u);
+        }
+        let c1 = t.c1[k];
+        let i0 = b0 + t.off[k] - (q0 << 4u);
+        let i1 = b1 + t.off[k] - (q1 << 4u);
+        let h0 = (ONE - c1) * byte_at(a_lo, a_hi, i0) + c1 * byte_at(a_lo, a_hi, i0 + 1u);
+        let h1 = (ONE - c1) * byte_at(c_lo, c_hi, i1) + c1 * byte_at(c_lo, c_hi, i1 + 1u);
+        let p = min((h0 * (ONE - cy) + h1 * cy + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
+        v[k] = select(0u, p, x0 + k < lv.width);
+    }
+    return v;
+}
+
+// Level k's sums and squared sums into its strips (see above). Lane `lane`
+// takes table columns x0 .. x0 + 3 of each chunk (x0 = chunk + 4 lane),
+// whose row prefixes are the prefix up to pixel x0 - 1 (the lanes before
+// it, and the chunks before through `carries`) plus its pixels x0 .. x0 + 2.
+fn resize_strips(k: u32, lane: u32, wide: bool) {
+    let lv = table[k];
+    let geo = strip_geo[k];
+    let w = lv.width;
+    let cols = w + 1u;
+    for (var c0 = 0u; c0 < cols; c0 += STRIP_CHUNK) {
+        let x0 = c0 + 4u * lane;
+        let t = taps4(lv, x0);
+        let at = strip_cols(geo, x0);
+        let store = at.some & (x0 < cols);
+        // Table columns past the table's last get zeros, as tile_columns4
+        // gives them.
+        let inside = vec4<u32>(x0) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(cols);
+        var acc_s = vec4<u32>(0u);
+        var acc_q = vec4<u32>(0u);
+        if store {
+            strips4[at.hi] = acc_s;
+            sq_strips4[at.hi] = acc_q;
+            if at.two {
+                strips4[at.lo] = acc_s;
+                sq_strips4[at.lo] = acc_q;
+            }
+        }
+        for (var y = 0u; y < lv.height; y++) {
+            let v = resized4(lv, t, x0, y, wide);
+            let q = v * v;
+            // In-lane inclusive prefixes of the four pixels.
+            let ps = vec4<u32>(v.x, v.x + v.y, v.x + v.y + v.z, v.x + v.y + v.z + v.w);
+            let pq = vec4<u32>(q.x, q.x + q.y, q.x + q.y + q.z, q.x + q.y + q.z + q.w);
+            let total = vec2<u32>(ps.w, pq.w);
+            var carry = vec2<u32>(0u);
+            let row = lv.row_start + y;
+            if (lane == 0u) & (c0 > 0u) {
+                carry = carries[row];
+            }
+            let scan = lane_scan(total + carry, lane);
+            if lane == 0u {
+                carries[row] = scan.total;
+            }
+            // The row prefix at x0: every pixel before x0.
+            let before = scan.incl - total;
+            let rs = vec4<u32>(before.x) + vec4<u32>(0u, ps.x, ps.y, ps.z);
+            let rq = vec4<u32>(before.y) + vec4<u32>(0u, pq.x, pq.y, pq.z);
+            acc_s += select(vec4<u32>(0u), rs, inside);
+            acc_q += select(vec4<u32>(0u), rq, inside);
+            if store {
+                let r = (y + 1u) * (STRIP_TILE / 4u);
+                strips4[at.hi + r] = acc_s;
+                sq_strips4[at.hi + r] = acc_q;
+                if at.two {
+                    strips4[at.lo + r] = acc_s;
+                    sq_strips4[at.lo + r] = acc_q;
+                }
+            }
+        }
+    }
+}
+
+// One workgroup a level of the leading levels (params.wide_levels of them),
+// whose chunks of 4 pixels fit two texels.
+@compute @workgroup_size(STRIP_WG)
+fn resize_strips_wide(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    resize_strips(wid.x, lane_of(li), true);
+}
+
+// One workgroup a level of the others, one pixel a fetch.
+@compute @workgroup_size(STRIP_WG)
+fn resize_strips_narrow(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_index) li: u32) {
+    resize_strips(params.wide_levels + wid.x, lane_of(li), false);
 }

@@ -142,6 +142,9 @@ pub struct GpuOptions {
     pub adapter_name: Option<String>,
     /// How to wait for the GPU; overrides `MARIONETTE_GPU_WAIT`.
     pub wait: Option<WaitPolicy>,
+    /// Leaves `Features::SUBGROUP` off even where the adapter has it, so
+    /// that the kernels take their workgroup-memory forms (tests of those).
+    pub no_subgroups: bool,
 }
 
 /// The GPU context that every kernel borrows.
@@ -238,8 +241,12 @@ impl Gpu {
         }
         // Subgroups where a CPU adapter has them: the cascade's cooperative
         // phases add their lanes' sums with subgroupAdd
-        // (engine::cascade::tiles::CoopReduce).
-        if adapter.get_info().device_type == wgpu::DeviceType::Cpu && adapter.features().contains(wgpu::Features::SUBGROUP) {
+        // (engine::cascade::tiles::CoopReduce), the pyramid's strips scan
+        // rows with shuffles (engine::pyramid::subgroup_scan_source).
+        if !options.no_subgroups
+            && adapter.get_info().device_type == wgpu::DeviceType::Cpu
+            && adapter.features().contains(wgpu::Features::SUBGROUP)
+        {
             features |= wgpu::Features::SUBGROUP;
         }
 
@@ -305,6 +312,14 @@ impl Gpu {
 
     pub fn queue(&self) -> &wgpu::Queue {
         &self.queue
+    }
+
+    /// The device's subgroup size where it has subgroups
+    /// (`Features::SUBGROUP`) of one size only, as llvmpipe's.
+    pub fn subgroup_size(&self) -> Option<u32> {
+        let info = self.adapter.get_info();
+        (self.device.features().contains(wgpu::Features::SUBGROUP) && info.subgroup_min_size == info.subgroup_max_size)
+            .then_some(info.subgroup_min_size)
     }
 
     pub fn adapter(&self) -> &wgpu::Adapter {

@@ -4,7 +4,11 @@
 //! (sum, squared sum, optionally tilted sum; `shaders/integral.wgsl`). The
 //! resize is fused with the integral's rows pass (`resize_rows_*` in
 //! `shaders/pyramid.wgsl`): each resized row is summed as it is made, and
-//! the resized images are never stored.
+//! the resized images are never stored. For the cascade's tiled path on
+//! CPU adapters it can instead write each level's finished sums and squared
+//! sums into the cascade's column strips ([`StripTarget`], `resize_strips_*`):
+//! a workgroup a level scans each resized row across its lanes and keeps
+//! the column sums in registers, so that no row prefix goes to memory.
 //!
 //! [`Pyramid::encode`] records all of it for one frame into the caller's
 //! command encoder: one compute pass of at most six dispatches whatever the
@@ -97,6 +101,74 @@ pub struct IntegralTarget {
     /// path does that and writes the sums into the strips its tiles view in
     /// the same pass (`tile_columns` in shaders/cascade.wgsl).
     pub columns: bool,
+    /// Where the pyramid writes the cascade's tiled sums itself, in place of
+    /// the tables' sums and squared sums (`resize_strips_*` in
+    /// shaders/pyramid.wgsl); `None`: it writes the tables.
+    pub strips: Option<StripTarget>,
+}
+
+/// The column strips of the cascade's tiled path (`strips` in
+/// shaders/cascade.wgsl, engine/src/cascade/tiles.rs `strip_layout`): each
+/// level's finished sums and squared sums, in strips [`STRIP_TILE`] words
+/// wide and as many rows as the level's table has or more.
+#[derive(Debug, Clone)]
+pub struct StripTarget {
+    pub sums: wgpu::Buffer,
+    pub squares: wgpu::Buffer,
+    /// Per level: its first strip's first word, the words of a strip (a
+    /// multiple of `STRIP_TILE`), the strips' column pitch (a multiple of 4,
+    /// at least `STRIP_TILE / 2`, so that a column lies in one strip or
+    /// two) and how many strips it has (at least one).
+    pub geometry: Vec<[u32; 4]>,
+}
+
+/// A strip's width in words (the cascade's `TILE`).
+pub const STRIP_TILE: u32 = 128;
+
+/// Lanes of a `resize_strips_*` workgroup (`STRIP_WG` in the shader).
+pub const STRIP_WG: u32 = 8;
+
+impl StripTarget {
+    /// Checks the geometry against the levels and the buffers.
+    fn check(&self, levels: &[Level]) -> Result<(), GpuError> {
+        if self.geometry.len() != levels.len() {
+            return Err(input(format!("strip geometry for {} levels, the pyramid has {}", self.geometry.len(), levels.len())));
+        }
+        let words = self.sums.size().min(self.squares.size()) / 4;
+        for (k, (&[base, strip, pitch, n], l)) in self.geometry.iter().zip(levels).enumerate() {
+            let bad = |why: &str| Err(input(format!("level {k} strips (first word {base}, {strip} words, pitch {pitch}, {n} strips): {why}")));
+            if n == 0 || !pitch.is_multiple_of(4) || pitch < STRIP_TILE / 2 || !strip.is_multiple_of(STRIP_TILE) || !base.is_multiple_of(4) {
+                return bad("want a strip or more, a pitch that is a multiple of 4 and at least half a strip, whole rows");
+            }
+            if u64::from(strip) < (u64::from(l.height) + 1) * u64::from(STRIP_TILE) {
+                return bad("fewer rows than the level's table");
+            }
+            if u64::from(base) + u64::from(n) * u64::from(strip) > words {
+                return bad(&format!("past the end of the {words}-word strip buffers"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// `pyramid.wgsl` with its LANE SCAN block by subgroup operations, for
+/// devices whose subgroups are exactly [`STRIP_WG`] lanes: a
+/// `resize_strips_*` workgroup is then one subgroup.
+pub fn subgroup_scan_source(src: &str) -> Result<String, GpuError> {
+    let bad = || GpuError::Shader { label: "pyramid.wgsl".into(), message: "LANE SCAN markers missing".into() };
+    let begin = src.find("// LANE SCAN BEGIN").ok_or_else(bad)?;
+    let end = src.find("// LANE SCAN END").ok_or_else(bad)?;
+    Ok(format!(
+        "{}// The lane scan by subgroup shuffles (pyramid.rs subgroup_scan_source).\n\
+         fn lane_of(li: u32) -> u32 {{\n    return subgroupExclusiveAdd(1u);\n}}\n\n\
+         fn lane_scan(v: vec2<u32>, lane: u32) -> LaneScan {{\n    var s = v;\n\
+         \x20   s += select(vec2<u32>(0u), subgroupShuffleUp(s, 1u), lane >= 1u);\n\
+         \x20   s += select(vec2<u32>(0u), subgroupShuffleUp(s, 2u), lane >= 2u);\n\
+         \x20   s += select(vec2<u32>(0u), subgroupShuffleUp(s, 4u), lane >= 4u);\n\
+         \x20   return LaneScan(s, subgroupBroadcast(s, STRIP_WG - 1u));\n}}\n{}",
+        &src[..begin],
+        &src[end..],
+    ))
 }
 
 /// Layout of all levels in the shared buffers, computed on the CPU.
@@ -110,6 +182,8 @@ struct Layout {
     /// The table rows of the leading levels whose chunks of
     /// [`WIDE_CHUNK`] output pixels fit two gray texels ([`chunk_fits`]).
     wide_rows: u32,
+    /// How many those leading levels are.
+    wide_levels: u32,
     cols: u32,
     diags: u32,
 }
@@ -149,6 +223,7 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
     }
     let (mut rows, mut cols, mut diags) = (0u64, 0u64, 0u64);
     let mut wide_rows = None;
+    let mut wide_levels = levels.len() as u32;
     let (mut taps, mut ytaps) = (Vec::new(), Vec::new());
     let mut table = Vec::with_capacity(levels.len());
     for (l, o) in levels.iter().zip(offsets) {
@@ -177,6 +252,7 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
         let xt = axis_table(width, l.width);
         if wide_rows.is_none() && !chunk_fits(&xt) {
             wide_rows = Some(rows);
+            wide_levels = table.len() as u32 - 1;
         }
         taps.extend(xt.into_iter().map(cpu::Tap::pack));
         ytaps.extend(axis_table(height, l.height).into_iter().map(cpu::Tap::pack));
@@ -186,7 +262,7 @@ fn layout(width: u32, height: u32, levels: &[Level], offsets: &[TableOffsets]) -
     }
     let u = |v: u64| u32::try_from(v).map_err(|_| input(format!("frame {width}x{height}: pyramid too large")));
     let wide_rows = wide_rows.unwrap_or(rows);
-    Ok(Layout { table, taps, ytaps, rows: u(rows)?, wide_rows: u(wide_rows)?, cols: u(cols)?, diags: u(diags)? })
+    Ok(Layout { table, taps, ytaps, rows: u(rows)?, wide_rows: u(wide_rows)?, wide_levels, cols: u(cols)?, diags: u(diags)? })
 }
 
 /// Output pixels a chunk of `resize_rows_wide` makes from two gray texels.
@@ -223,7 +299,8 @@ struct PyrParams {
     n_levels: u32,
     rows: u32,
     wide_rows: u32,
-    pad: [u32; 3],
+    wide_levels: u32,
+    pad: [u32; 2],
 }
 
 #[repr(C)]
@@ -243,6 +320,8 @@ struct Pipelines {
     tilted_anti: wgpu::ComputePipeline,
     tilted_main: wgpu::ComputePipeline,
     columns: wgpu::ComputePipeline,
+    /// `resize_strips_wide` and `resize_strips_narrow`, with a strip target.
+    strips: Option<(wgpu::ComputePipeline, wgpu::ComputePipeline)>,
 }
 
 /// One dispatch of the pyramid.
@@ -279,6 +358,8 @@ pub struct Pyramid {
     resize_bg: (wgpu::BindGroup, wgpu::BindGroup),
     tilted_bg: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
     columns_bg: wgpu::BindGroup,
+    /// `resize_strips_wide`'s and `resize_strips_narrow`'s bind groups.
+    strips_bg: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
     pyr_params: wgpu::Buffer,
 }
 
@@ -354,7 +435,7 @@ impl Pyramid {
     pub fn new(gpu: &Gpu, width: u32, height: u32, levels: &[Level], tilted: bool) -> Result<Self, GpuError> {
         let (offsets, words) = packed_offsets(levels.iter().map(|l| (l.width, l.height)), tilted);
         let buffer = storage(gpu, "pyramid integrals", words)?;
-        Self::with_target(gpu, width, height, levels, IntegralTarget { buffer, offsets, columns: true }, tilted)
+        Self::with_target(gpu, width, height, levels, IntegralTarget { buffer, offsets, columns: true, strips: None }, tilted)
     }
 
     /// A pyramid writing its integral tables into `target` (e.g. the
@@ -374,6 +455,12 @@ impl Pyramid {
             return Err(input(format!("frame {width}x{height}: sides over 65535")));
         }
         let layout = layout(width, height, levels, &target.offsets)?;
+        if let Some(st) = &target.strips {
+            if tilted {
+                return Err(input("the tilted tables need the row prefixes that a strip target leaves out".into()));
+            }
+            st.check(levels)?;
+        }
         let end = target
             .offsets
             .iter()
@@ -392,6 +479,7 @@ impl Pyramid {
         let uniform_taps = gpu.report().is_software() && layout.taps.len().max(layout.ytaps.len()) <= TAP_WORDS;
         let src = crate::shaders::source("pyramid.wgsl")?;
         let src = if uniform_taps { uniform_taps_source(src)? } else { src.to_owned() };
+        let src = if target.strips.is_some() && gpu.subgroup_size() == Some(STRIP_WG) { subgroup_scan_source(&src)? } else { src };
         let pm = gpu.shader("pyramid.wgsl", &src)?;
         let im = gpu.shader("integral.wgsl", crate::shaders::source("integral.wgsl")?)?;
         let pipelines = Pipelines {
@@ -401,6 +489,13 @@ impl Pyramid {
             tilted_anti: gpu.compute_pipeline("integral", &im, "tilted_anti")?,
             tilted_main: gpu.compute_pipeline("integral", &im, "tilted_main")?,
             columns: gpu.compute_pipeline("integral", &im, "columns")?,
+            strips: match target.strips {
+                Some(_) => Some((
+                    gpu.compute_pipeline("pyramid", &pm, "resize_strips_wide")?,
+                    gpu.compute_pipeline("pyramid", &pm, "resize_strips_narrow")?,
+                )),
+                None => None,
+            },
         };
         let (gray, gray_view) = gray_texture(gpu, width, height)?;
         let dev = gpu.device();
@@ -426,7 +521,15 @@ impl Pyramid {
         let n_levels = layout.table.len() as u32;
         let pyr_params = init(
             "pyramid params",
-            bytemuck::bytes_of(&PyrParams { width, height, n_levels, rows: layout.rows, wide_rows: layout.wide_rows, pad: [0; 3] }),
+            bytemuck::bytes_of(&PyrParams {
+                width,
+                height,
+                n_levels,
+                rows: layout.rows,
+                wide_rows: layout.wide_rows,
+                wide_levels: layout.wide_levels,
+                pad: [0; 2],
+            }),
             wgpu::BufferUsages::UNIFORM,
         );
         let int_params = init(
@@ -435,7 +538,21 @@ impl Pyramid {
             wgpu::BufferUsages::UNIFORM,
         );
         let ii = &target.buffer;
-        let (resize_bg, tilted_bg, columns_bg) = gpu.scoped(|| {
+        // resize_strips_*: each level's strip geometry, and a row prefix
+        // per table row.
+        let strip_bufs = target.strips.as_ref().map(|st| {
+            let mut geo: Vec<u32> = st.geometry.iter().flatten().copied().collect();
+            geo.resize(MAX_LEVELS * 4, 0);
+            let geo = init("pyramid strip geometry", bytemuck::cast_slice(&geo), wgpu::BufferUsages::UNIFORM);
+            let carries = dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("pyramid strip row carries"),
+                size: u64::from(layout.rows).max(1) * 8,
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            });
+            (st, geo, carries)
+        });
+        let (resize_bg, tilted_bg, columns_bg, strips_bg) = gpu.scoped(|| {
             let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (6, &ytaps_buf), (8, ii)];
             let views = [(7, &gray_view)];
             let resize_bg = (
@@ -450,7 +567,20 @@ impl Pyramid {
                 )
             });
             let columns_bg = bind(gpu, "integral columns", &pipelines.columns, &[(0, &int_params), (1, &table), (3, ii)], &[]);
-            (resize_bg, tilted_bg, columns_bg)
+            let strips_bg = pipelines.strips.as_ref().zip(strip_bufs.as_ref()).map(|((wide, narrow), (st, geo, carries))| {
+                let b = [
+                    (0, &pyr_params),
+                    (3, &table),
+                    (4, &taps_buf),
+                    (6, &ytaps_buf),
+                    (9, &st.sums),
+                    (10, &st.squares),
+                    (11, geo),
+                    (12, carries),
+                ];
+                (bind(gpu, "pyramid resize_strips_wide", wide, &b, &views), bind(gpu, "pyramid resize_strips_narrow", narrow, &b, &views))
+            });
+            (resize_bg, tilted_bg, columns_bg, strips_bg)
         })?;
         tracing::debug!(width, height, levels = levels.len(), "pyramid planned");
         Ok(Self {
@@ -466,6 +596,7 @@ impl Pyramid {
             resize_bg,
             tilted_bg,
             columns_bg,
+            strips_bg,
             pyr_params,
         })
     }
@@ -531,6 +662,17 @@ impl Pyramid {
             return out;
         }
         let lay = &self.layout;
+        // The resize and the cascade's tiled sums: a workgroup a level.
+        if let (Some((wide, narrow)), Some((wide_bg, narrow_bg))) = (&pl.strips, &self.strips_bg) {
+            let n = lay.table.len() as u32;
+            if lay.wide_levels > 0 {
+                out.push(Step { name: "resize + strips (chunks of 4)", pipeline: wide, bind_group: wide_bg, dims: (lay.wide_levels, 1) });
+            }
+            if n > lay.wide_levels {
+                out.push(Step { name: "resize + strips (pixel by pixel)", pipeline: narrow, bind_group: narrow_bg, dims: (n - lay.wide_levels, 1) });
+            }
+            return out;
+        }
         // The resize and the integral rows: one invocation per table row.
         let (wide_bg, narrow_bg) = &self.resize_bg;
         if lay.wide_rows > 0 {
@@ -571,6 +713,12 @@ impl Pyramid {
     /// The levels, in the order of the table (smallest scale first).
     pub fn levels(&self) -> &[Level] {
         &self.levels
+    }
+
+    /// Whether the pyramid writes the cascade's tiled sums (a strip
+    /// target) rather than the tables' sums and squared sums.
+    pub fn writes_strips(&self) -> bool {
+        self.strips_bg.is_some()
     }
 
     /// Whether the tilted tables are computed.

@@ -195,6 +195,9 @@ fn gpu_raw_candidates_equal_cpu_twin() {
             assert_eq!(gpu_raw, cpu_raw, "{name} {img} (GPU pyramid)");
             let levels = scale_levels(&c, w, h, &params()).unwrap();
             assert_eq!(gc.pyramid().unwrap().levels().len(), levels.len());
+            // Both cascades' tiles lie a multiple of 4 columns apart and
+            // have no tilted features: the pyramid writes the tiled strips.
+            assert_eq!(gc.pyramid().unwrap().writes_strips(), space == IntegralSpace::Tiles, "{name}");
         }
     }
 }
@@ -253,7 +256,33 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
         eprintln!("{name}: gpu {} cpu {}", gpu_raw.len(), cpu_raw.len());
         assert!(!cpu_raw.is_empty(), "{name}: some candidates on a face");
         assert_eq!(gpu_raw, cpu_raw, "{name}");
+        // Tilted sums, or strips not a multiple of 4 columns apart: the
+        // pyramid leaves row prefixes for the tiled columns pass.
+        assert!(!gc.pyramid().unwrap().writes_strips(), "{name}");
     }
+}
+
+/// A device without subgroups (`GpuOptions::no_subgroups`): the pyramid's
+/// strips scan rows through workgroup memory, the cooperative phases add
+/// their lanes' sums there too; the raw candidates are the CPU twin's.
+#[test]
+fn without_subgroups_the_tiled_path_equals_the_cpu_twin() {
+    let Some(dir) = shared_dir() else { return };
+    if test_gpu().is_none() {
+        return;
+    }
+    let Some(path) = cascade_path("haarcascade_frontalface_default.xml") else { return };
+    let gpu = marionette_engine::Gpu::with_options(&marionette_engine::GpuOptions { no_subgroups: true, ..Default::default() }).unwrap();
+    assert_eq!(gpu.subgroup_size(), None);
+    let c = Cascade::from_file(&path).unwrap();
+    let rgb = image::open(dir.join("faces/images/grace_hopper.png")).unwrap().to_rgb8();
+    let rgb = image::imageops::crop_imm(&rgb, 60, 20, 320, 300).to_image();
+    let mut gc = GpuCascade::with_space(&gpu, &c, IntegralSpace::Tiles).unwrap();
+    let (gpu_raw, cpu_raw) = gpu_and_twin(&gpu, &mut gc, &c, &rgb, &params());
+    eprintln!("no subgroups: gpu {} cpu {}", gpu_raw.len(), cpu_raw.len());
+    assert!(!cpu_raw.is_empty(), "candidates on the face");
+    assert!(gc.pyramid().unwrap().writes_strips());
+    assert_eq!(gpu_raw, cpu_raw);
 }
 
 /// A 1920x1080 frame: its integral pyramid (about 91 MiB) needs more than

@@ -6,7 +6,7 @@
 
 use marionette_engine::GpuFrame;
 use marionette_engine::integral::cpu::{integral, integral_len};
-use marionette_engine::pyramid::Pyramid;
+use marionette_engine::pyramid::{IntegralTarget, Pyramid, STRIP_TILE, StripTarget, packed_offsets};
 use marionette_engine::pyramid::cpu::{PyramidParams, levels, resize_linear_exact, rgb_to_gray};
 use marionette_engine::testing::{shared_dir, test_gpu};
 use rand::{Rng, SeedableRng};
@@ -75,6 +75,96 @@ fn a_shared_photo_matches_the_twins() {
         let pyr = Pyramid::new(gpu, w, h, &levels(w, h, &p).unwrap(), false).unwrap();
         let (wide, rows) = pyr.wide_rows();
         assert!(wide > 0 && wide < rows, "wide rows {wide} of {rows}");
+    }
+}
+
+/// `resize_strips_*` (a strip target, the cascade's tiled sums) against the
+/// twins: every strip word is the sum or squared sum of the CPU twin's
+/// resized level at that table column and row, 0 past the table. Strips
+/// `pitch` columns apart (128: side by side; 64: every column in two).
+fn check_strips(gpu: &marionette_engine::Gpu, name: &str, rgb: &[u8], w: u32, h: u32, params: &PyramidParams, pitch: u32) -> (u32, u32) {
+    let frame = GpuFrame::new(gpu, w, h).unwrap();
+    frame.upload(gpu, rgb).unwrap();
+    let lv = levels(w, h, params).unwrap();
+    let tile = STRIP_TILE as usize;
+    let mut geometry = Vec::new();
+    let mut words = 0u32;
+    for l in &lv {
+        let n = (l.width + 1).saturating_sub(STRIP_TILE).div_ceil(pitch) + 1;
+        // Two rows more than the table: the strips' rows past it stay 0.
+        let strip = (l.height + 3) * STRIP_TILE;
+        geometry.push([words, strip, pitch, n]);
+        words += n * strip;
+    }
+    let buffer = |label: &str| {
+        gpu.device().create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: u64::from(words) * 4,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        })
+    };
+    let strips = StripTarget { sums: buffer("test sums"), squares: buffer("test squares"), geometry: geometry.clone() };
+    let (offsets, ii_words) = packed_offsets(lv.iter().map(|l| (l.width, l.height)), false);
+    // The tables' buffer, which a strip target leaves alone.
+    let ii = gpu.device().create_buffer(&wgpu::BufferDescriptor {
+        label: Some("test ii"),
+        size: ii_words.max(1) * 4,
+        usage: wgpu::BufferUsages::STORAGE,
+        mapped_at_creation: false,
+    });
+    let target = IntegralTarget { buffer: ii, offsets, columns: false, strips: Some(strips.clone()) };
+    let pyr = Pyramid::with_target(gpu, w, h, &lv, target, false).unwrap();
+    assert!(pyr.writes_strips());
+    pyr.run(gpu, &frame).unwrap();
+    let read = |b: &wgpu::Buffer| -> Vec<u32> { bytemuck::pod_collect_to_vec(&gpu.read_buffer(b, 0, u64::from(words) * 4).unwrap()) };
+    let (gs, gq) = (read(&strips.sums), read(&strips.squares));
+    let mut gray = vec![0u8; (w * h) as usize];
+    rgb_to_gray(rgb, w, h, &mut gray).unwrap();
+    for (l, (level, &[base, strip, _, n])) in lv.iter().zip(&geometry).enumerate() {
+        let (lw, lh) = (level.width, level.height);
+        let mut img = vec![0u8; (lw * lh) as usize];
+        resize_linear_exact(&gray, w, h, &mut img, lw, lh).unwrap();
+        let len = integral_len(lw, lh);
+        let (mut sum, mut sq) = (vec![0u32; len], vec![0u32; len]);
+        integral(&img, lw, lh, &mut sum, Some(&mut sq), None).unwrap();
+        let stride = (lw + 1) as usize;
+        for j in 0..n as usize {
+            for y in 0..(strip as usize / tile) {
+                for c in 0..tile {
+                    let x = j * pitch as usize + c;
+                    let at = base as usize + j * strip as usize + y * tile + c;
+                    let inside = x < stride && y <= lh as usize;
+                    let (es, eq) = if inside { (sum[y * stride + x], sq[y * stride + x]) } else { (0, 0) };
+                    assert_eq!((gs[at], gq[at]), (es, eq), "{name} level {l} ({lw}x{lh}) strip {j} row {y} column {x}");
+                }
+            }
+        }
+    }
+    let lay = pyr.wide_rows();
+    (lay.0, lay.1)
+}
+
+#[test]
+fn strips_match_the_twins() {
+    let Some(gpu) = test_gpu() else { return };
+    // The workgroup-memory form of the lane scan too, on a device without
+    // subgroups (on llvmpipe the shared device has them).
+    let plain = marionette_engine::Gpu::with_options(&marionette_engine::GpuOptions { no_subgroups: true, ..Default::default() }).unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(5);
+    let p = PyramidParams { min_width: 24, min_height: 24, ..PyramidParams::new(1.2, 24, 24) };
+    for (w, h) in [(280, 130), (61, 27)] {
+        let rgb: Vec<u8> = (0..w * h * 3).map(|_| rng.random()).collect();
+        for (g, form) in [(gpu, "subgroups"), (&plain, "workgroup")] {
+            for pitch in [128, 64, 104] {
+                let (wide, rows) = check_strips(g, &format!("random {w}x{h} ({form}, pitch {pitch})"), &rgb, w, h, &p, pitch);
+                if w == 280 {
+                    // Both kernels: chunks of 4 on the large levels, pixel
+                    // by pixel on the smallest.
+                    assert!(wide > 0 && wide < rows, "wide rows {wide} of {rows}");
+                }
+            }
+        }
     }
 }
 

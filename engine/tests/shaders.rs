@@ -94,3 +94,29 @@ fn backproject_skin_test_shares_the_skin_constants() {
         assert!(src.contains(&want), "backproject.wgsl declares {want}");
     }
 }
+
+/// The pyramid with its lane scan by subgroup shuffles (devices whose
+/// subgroups are the strips workgroup's 8 lanes), alone and with the
+/// uniform taps, validates with subgroups and not without them; the plain
+/// file has no subgroup operation.
+#[test]
+fn pyramid_subgroup_scan_validates() {
+    use marionette_engine::pyramid::{subgroup_scan_source, uniform_taps_source};
+    let src = marionette_engine::shaders::source("pyramid.wgsl").expect("registered");
+    assert!(!src.contains("subgroupShuffleUp") && src.contains("scan_wg"), "the plain pyramid scans through workgroup memory");
+    for (what, s) in [
+        ("subgroup scan", subgroup_scan_source(src).expect("markers")),
+        ("uniform taps + subgroup scan", subgroup_scan_source(&uniform_taps_source(src).expect("markers")).expect("markers")),
+    ] {
+        assert!(s.contains("subgroupShuffleUp") && !s.contains("scan_wg"), "{what}");
+        let module = naga::front::wgsl::parse_str(&s).unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(&s)));
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::SUBGROUP)
+            .validate(&module)
+            .unwrap_or_else(|e| panic!("{what}: {}", e.emit_to_string(&s)));
+        assert!(
+            naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::default()).validate(&module).is_err(),
+            "{what}: subgroups required"
+        );
+    }
+    assert!(subgroup_scan_source("fn main() {}").is_err(), "missing markers are an error");
+}

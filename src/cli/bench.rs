@@ -443,7 +443,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         builders.push((*n, *b));
     }
     let sizes: Vec<(u32, u32)> = args.sizes.iter().map(|s| parse_size(s)).collect::<anyhow::Result<_>>()?;
-    let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
+    let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), ..Default::default() })?;
     if args.tracking {
         return super::bench_track::run(&gpu, &sizes, args.frames, args.warmup, args.json);
     }
@@ -579,7 +579,7 @@ mod haar {
         let path = cascade::locate(None, cascade::DEFAULT_CASCADE)?;
         let c = Cascade::from_file(&path)?;
         let params = DetectParams { scale_factor: 1.1, min_neighbors: 3, min_size: (24, 24), max_size: None };
-        let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
+        let options = GpuOptions { adapter_name: args.adapter.clone(), ..Default::default() };
         let gpu = Gpu::with_options(&options)?;
         let mut gc = GpuCascade::new(&gpu, &c)?;
         // One device per core: where the adapter is the CPU, and has two.

@@ -103,7 +103,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         max_size: args.max_size.map(|m| (m, m)),
     };
     let gate = args.min_skin.or(args.fast.then_some(cascade::FAST_MIN_SKIN)).map(cascade::SkinGate::new).transpose()?;
-    let options = GpuOptions { adapter_name: args.adapter.clone(), wait: None };
+    let options = GpuOptions { adapter_name: args.adapter.clone(), ..Default::default() };
     let mut detector = match (&args.cpus, args.cpu) {
         (Some(_), true) => anyhow::bail!("--cpus splits the GPU detection; it does not go with --cpu"),
         (Some(_), false) if gate.is_some() => anyhow::bail!("--cpus does not go with the skin gate (--fast or --min-skin)"),

@@ -13,7 +13,7 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter, wait: None })?;
+    let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter, ..Default::default() })?;
     let r = gpu.report();
     if args.json {
         println!("{}", serde_json::to_string(r)?);

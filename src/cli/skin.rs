@@ -62,7 +62,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mask = if args.cpu {
         cpu::skin_mask(img.as_raw(), w, h, &params)
     } else {
-        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), wait: None })?;
+        let gpu = Gpu::with_options(&GpuOptions { adapter_name: args.adapter.clone(), ..Default::default() })?;
         let skin = Skin::new(&gpu)?;
         let frame = GpuFrame::new(&gpu, w, h)?;
         frame.upload(&gpu, img.as_raw())?;

@@ -851,7 +851,7 @@ impl GpuCascade {
             return Ok(Vec::new());
         }
         let enc = self.encode_pyramid(gpu, frame, &levels)?;
-        self.evaluate(gpu, &levels, Some(enc))
+        self.evaluate_pyramid(gpu, &levels, enc)
     }
 
     /// [`GpuCascade::detect_raw_frame`] of packed RGB8 host pixels (`w*h*3`
@@ -897,7 +897,7 @@ impl GpuCascade {
             _ => GpuFrame::new(gpu, width, height)?,
         };
         frame.upload(gpu, rgb)?;
-        let out = self.encode_pyramid(gpu, &frame, levels).and_then(|enc| self.evaluate(gpu, levels, Some(enc)));
+        let out = self.encode_pyramid(gpu, &frame, levels).and_then(|enc| self.evaluate_pyramid(gpu, levels, enc));
         self.frame = Some(frame);
         out
     }
@@ -926,8 +926,10 @@ impl GpuCascade {
             let target = IntegralTarget {
                 buffer: plan.ii.clone(),
                 offsets: plan.offsets.iter().map(|o| TableOffsets { sum: o.sum, sqsum: o.sqsum, tilted: o.tilted }).collect(),
-                // The tiled passes finish the tables themselves (tile_columns).
+                // The tiled passes finish the tables themselves (tile_columns),
+                // or the pyramid writes their strips where it can.
                 columns: plan.tiled.is_none(),
+                strips: plan.tiled.as_ref().and_then(|tp| tp.strip_target()).cloned(),
             };
             let pl: Vec<_> = levels.iter().map(pyramid_level).collect();
             self.pyramid = Some(Pyramid::with_target(gpu, frame.width(), frame.height(), &pl, target, self.cascade.has_tilted)?);
@@ -1021,7 +1023,9 @@ impl GpuCascade {
                 let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("profile") });
                 enc.clear_buffer(&tp.tile_counts, 0, None);
                 gpu.queue().submit(Some(enc.finish()));
-                run(format!("tile columns: sums into strips for {} tiles", tp.n_tiles), &|pass| tp.record_columns(pass, pipes), &mut out)?;
+                if !pyr.writes_strips() {
+                    run(format!("tile columns: sums into strips for {} tiles", tp.n_tiles), &|pass| tp.record_columns(pass, pipes), &mut out)?;
+                }
                 if self.cascade.has_tilted {
                     run(format!("tile pack (tilted): {} tiles", tp.n_tiles), &|pass| tp.record_pack(pass, pipes), &mut out)?;
                 }
@@ -1074,6 +1078,26 @@ impl GpuCascade {
         levels: &[ScaleLevel],
         pre: Option<wgpu::CommandEncoder>,
     ) -> Result<Vec<Rect>, CascadeError> {
+        self.evaluate_after(gpu, levels, pre, false)
+    }
+
+    /// The candidates after this cascade's pyramid, recorded into `enc`
+    /// ([`Self::encode_pyramid`]): the tiled passes skip making the strips
+    /// where the pyramid wrote them.
+    fn evaluate_pyramid(&mut self, gpu: &Gpu, levels: &[ScaleLevel], enc: wgpu::CommandEncoder) -> Result<Vec<Rect>, CascadeError> {
+        let strips = self.pyramid.as_ref().is_some_and(Pyramid::writes_strips);
+        self.evaluate_after(gpu, levels, Some(enc), strips)
+    }
+
+    /// [`Self::evaluate`]; `strips_made`: `pre` wrote the tiled path's
+    /// strips, not the row prefixes.
+    fn evaluate_after(
+        &mut self,
+        gpu: &Gpu,
+        levels: &[ScaleLevel],
+        pre: Option<wgpu::CommandEncoder>,
+        strips_made: bool,
+    ) -> Result<Vec<Rect>, CascadeError> {
         let groups = self.groups.len();
         self.ensure_plan(gpu, levels)?;
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() })?;
@@ -1102,7 +1126,7 @@ impl GpuCascade {
                 }
                 enc
             }
-            (_, _, Some(tp), Some(pipes)) => tp.run(gpu, pipes, tiles_gate, enc)?,
+            (_, _, Some(tp), Some(pipes)) => tp.run(gpu, pipes, tiles_gate, enc, !strips_made)?,
             _ => return Err(GpuError::Input { kernel: "cascade", reason: "no passes for this plan".into() }.into()),
         };
         gpu.scoped(|| gpu.queue().submit(Some(enc.finish())))?;

@@ -13,9 +13,14 @@
 //! every tile is a contiguous slice that its binding views; that pass reads
 //! the row prefixes the pyramid left in the packed integral buffer through
 //! uniform views of it too, a band of rows a dispatch ([`column_bands`]:
-//! 59-98 -> 33-47 ms at 640x480 on one core); `tile_pack`
-//! copies the tilted sums out of the packed integral buffer into tiles of
-//! their own. Then every pass runs once per tile (its bind group binds the
+//! 59-98 -> 33-47 ms at 640x480 on one core). Where every layer's strips
+//! lie a multiple of 4 columns apart and there are no tilted sums, the
+//! pyramid writes the strips itself as it resizes
+//! ([`TiledPlan::strip_target`], `resize_strips_*` in
+//! `shaders/pyramid.wgsl`): no row prefixes in memory and no columns pass
+//! (resize, rows and columns 41-54 -> 25-26 ms at 640x480 on one core).
+//! `tile_pack` copies the tilted sums out of the packed integral buffer
+//! into tiles of their own. Then every pass runs once per tile (its bind group binds the
 //! tile's slices) and each tile keeps its survivors in its own region of the
 //! lists, so that the next pass of a tile reads its own survivors only. The
 //! first is OpenCV's walk along each grid row (`tile_walk`: the window after
@@ -56,6 +61,7 @@ use wgpu::util::DeviceExt;
 
 use super::gpu::{LayerOffsets, Params, replace_block};
 use super::{Cascade, FeatureKind, ScaleLevel};
+use crate::pyramid::StripTarget;
 use crate::{Gpu, GpuError};
 
 /// Side of a tile in words (`TILE` in the shader): 128 x 128 words = 64 KiB.
@@ -684,6 +690,10 @@ pub(super) struct TiledPlan {
     total_rows: u32,
     /// The list the last phase writes the candidates to.
     pub final_list: usize,
+    /// The strips as the pyramid can fill them itself, where every layer's
+    /// strips lie a multiple of 4 columns apart and there are no tilted
+    /// sums ([`Self::strip_target`]).
+    strip_target: Option<StripTarget>,
 }
 
 /// Each tile's gate pass and listed first pass.
@@ -868,6 +878,12 @@ impl TiledPlan {
         // The squared sums in strips of the same layout, which the
         // variance test reads through uniform views as the sums.
         let sq_strips = strip_buffer("cascade squared-sum strips");
+        let quads = inp.layer_tiles.iter().all(|lt| lt.pitch.is_multiple_of(4));
+        let strip_target = (!tilted && quads).then(|| StripTarget {
+            sums: strips.clone(),
+            squares: sq_strips.clone(),
+            geometry: strips_at.layers.iter().zip(inp.layer_tiles).map(|(&(base, strip), lt)| [base, strip, lt.pitch, lt.tiles_x]).collect(),
+        });
         let mut info: Vec<u32> = strips_at.layers.iter().flat_map(|&(base, strip)| [base, strip, 0, 0]).collect();
         info.resize(255 * 4, 0);
         let strip_info = dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -1132,8 +1148,17 @@ impl TiledPlan {
                 phase_bgs,
                 total_rows: inp.total_rows,
                 final_list: pipes.phases.len() % 2,
+                strip_target,
             })
         })?
+    }
+
+    /// Where the pyramid can write the finished sums itself (its
+    /// `resize_strips_*`, in place of [`Self::record_columns`]): every
+    /// layer's strips, where each layer's lie a multiple of 4 columns apart
+    /// and the cascade has no tilted features.
+    pub fn strip_target(&self) -> Option<&StripTarget> {
+        self.strip_target.as_ref()
     }
 
     /// Finishes the integral images that the pyramid left as row prefix
@@ -1238,19 +1263,24 @@ impl TiledPlan {
     /// ms where it now takes 240 (640x480, default cascade). So this
     /// submits once per list pass and reads `n_tiles` words back each time.
     /// Returns the encoder with the last phase recorded, for the caller to
-    /// submit.
+    /// submit. `columns`: the strips are still to be made from the row
+    /// prefixes in `ii` ([`Self::record_columns`]); else the pyramid wrote
+    /// them ([`Self::strip_target`]).
     pub fn run(
         &self,
         gpu: &Gpu,
         pipes: &TiledPipes,
         gate: Option<&TileGate>,
         mut enc: wgpu::CommandEncoder,
+        columns: bool,
     ) -> Result<wgpu::CommandEncoder, GpuError> {
         let new_encoder = || gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("cascade tiles") });
         let gated = gate.zip(self.gated.as_ref());
         {
             let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("cascade tiles"), timestamp_writes: None });
-            self.record_columns(&mut pass, pipes);
+            if columns {
+                self.record_columns(&mut pass, pipes);
+            }
             self.record_pack(&mut pass, pipes);
             match gated {
                 Some((g, b)) => self.record_gate(&mut pass, g, b),
