@@ -282,27 +282,26 @@ fn resize_rows_narrow(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(nu
 // strips (`strips` in shaders/cascade.wgsl). resize_strips_* make them
 // straight from the gray frame in one pass, in place of resize_rows_* and
 // the cascade's tile_columns: the row prefixes never go to memory. One
-// workgroup of STRIP_WG lanes a level walks its table STRIP_CHUNK columns
-// at a time, four columns a lane, each chunk from the top row down: per row
-// the lanes resize their four pixels, a scan across the lanes (lane_scan)
-// gives the row's prefix sums, and each lane adds them to its columns' sums,
-// which it keeps in registers and stores into the strips, a vec4 a strip.
-// The row prefix at a chunk's last column carries to the next chunk
+// workgroup of STRIP_WG lanes a level walks its strips, each from the top
+// row down: per row the lanes resize their pixels, a scan across the lanes
+// (lane_scan) gives the row's prefix sums, and each lane adds them to its
+// columns' sums, which it keeps in registers and stores into the strip.
+// The row prefix at a strip's first column carries from the strip before
 // through `carries`. CPU twin: the rows and columns passes of
 // engine/src/integral/cpu.rs over resize_linear_exact's image.
 
 // The sums' and the squared sums' strips (the cascade's `strips` and
-// `sq_strips`), four words an element: used for levels whose strips lie a
-// multiple of 4 columns apart (tiles.rs `StripTarget`), so that a lane's
-// four columns lie side by side in each strip that holds them.
+// `sq_strips`), four words an element: their strips lie a multiple of 4
+// columns apart (pyramid.rs `StripTarget`), so that a strip's first column
+// is a multiple of 4 too.
 @group(0) @binding(9) var<storage, read_write> strips4: array<vec4<u32>>;
 @group(0) @binding(10) var<storage, read_write> sq_strips4: array<vec4<u32>>;
 // Per level: its first strip's first word, the words of a strip, the
 // strips' column pitch px, and how many strips it has.
 @group(0) @binding(11) var<uniform> strip_geo: array<vec4<u32>, 255>;
 // Per table row of every level (its row_start + y): the sum's and the
-// squared sum's row prefix at the last column of the chunk made last
-// (lane 0 writes it and reads it back for the next chunk).
+// squared sum's row prefix at the first column of the next strip (lane 0
+// writes it and reads it back for that strip).
 @group(0) @binding(12) var<storage, read_write> carries: array<vec2<u32>>;
 
 // The cascade's tile side (TILE in shaders/cascade.wgsl): a strip's width.
@@ -345,26 +344,16 @@ fn lane_scan(v: vec2<u32>, lane: u32) -> LaneScan {
     workgroupBarrier();
     return LaneScan(s, total);
 }
+
+// Lane `src`'s v, for every lane.
+fn lane_pick(v: vec2<u32>, lane: u32, src: u32) -> vec2<u32> {
+    scan_wg[lane] = v;
+    workgroupBarrier();
+    let picked = scan_wg[src];
+    workgroupBarrier();
+    return picked;
+}
 // LANE SCAN END
-
-// Where table column x (a multiple of 4) of a level lies in its strips, as
-// vec4 indices of their first rows: in one strip (some) or two (two) or, past
-// the last strip's reach, none. The twin of cascade.wgsl's strip_at.
-struct StripCols {
-    some: bool,
-    two: bool,
-    hi: u32,
-    lo: u32,
-}
-
-fn strip_cols(geo: vec4<u32>, x: u32) -> StripCols {
-    let px = geo.z;
-    let j_hi = min(x / px, geo.w - 1u);
-    let j_lo = select(0u, (x - STRIP_TILE + px) / px, x >= STRIP_TILE);
-    let hi = geo.x + j_hi * geo.y + x - j_hi * px;
-    let lo = geo.x + j_lo * geo.y + x - j_lo * px;
-    return StripCols(j_lo <= j_hi, j_lo < j_hi, hi / 4u, lo / 4u);
-}
 
 // A level's x taps of pixels x0 .. x0 + 3 decoded: each one's first
 // sample's offset and its weight c1 (resize_row's arithmetic).
@@ -423,63 +412,109 @@ fn resized4(lv: Level, t: Taps4, x0: u32, y: u32, wide: bool) -> vec4<u32> {
     return v;
 }
 
-// Level k's sums and squared sums into its strips (see above). Lane `lane`
-// takes table columns x0 .. x0 + 3 of each chunk (x0 = chunk + 4 lane),
-// whose row prefixes are the prefix up to pixel x0 - 1 (the lanes before
-// it, and the chunks before through `carries`) plus its pixels x0 .. x0 + 2.
+// One quarter of a strip row: the lane's table columns x0 .. x0 + 3 of
+// resized row y (t: their taps), whose row prefixes are the prefix up to
+// pixel x0 - 1 (the lanes before it, and before them `carry`, which lane 0
+// adds in) plus its pixels x0 .. x0 + 2. Adds them to the columns' sums
+// (acc_s, acc_q) and stores those at vec4 `at` of both strips; returns the
+// scan, whose total is the row prefix after the quarter's last pixel.
+struct Quarter {
+    scan: LaneScan,
+    // The row prefix at the lane's first column.
+    before: vec2<u32>,
+}
+
+fn strip_quarter(
+    lv: Level,
+    t: Taps4,
+    x0: u32,
+    y: u32,
+    lane: u32,
+    carry: vec2<u32>,
+    acc_s: ptr<function, vec4<u32>>,
+    acc_q: ptr<function, vec4<u32>>,
+    at: u32,
+    wide: bool,
+) -> Quarter {
+    let v = resized4(lv, t, x0, y, wide);
+    let q = v * v;
+    // In-lane inclusive prefixes of the four pixels.
+    let ps = vec4<u32>(v.x, v.x + v.y, v.x + v.y + v.z, v.x + v.y + v.z + v.w);
+    let pq = vec4<u32>(q.x, q.x + q.y, q.x + q.y + q.z, q.x + q.y + q.z + q.w);
+    let total = vec2<u32>(ps.w, pq.w);
+    let scan = lane_scan(total + select(vec2<u32>(0u), carry, lane == 0u), lane);
+    let before = scan.incl - total;
+    let rs = vec4<u32>(before.x) + vec4<u32>(0u, ps.x, ps.y, ps.z);
+    let rq = vec4<u32>(before.y) + vec4<u32>(0u, pq.x, pq.y, pq.z);
+    // Table columns past the table's last get zeros, as tile_columns4
+    // gives them; a lane wholly past it stores nothing.
+    let inside = vec4<u32>(x0) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(lv.width + 1u);
+    *acc_s += select(vec4<u32>(0u), rs, inside);
+    *acc_q += select(vec4<u32>(0u), rq, inside);
+    if x0 <= lv.width {
+        strips4[at] = *acc_s;
+        sq_strips4[at] = *acc_q;
+    }
+    return Quarter(scan, before);
+}
+
+// Level k's sums and squared sums into its strips (see above), strip by
+// strip, each from its top row down, so that the stores go to memory in
+// order (on llvmpipe vec4 stores 128 bytes of every 512 cost 1.4-1.6x those
+// in order, examples/load_costs.rs; this kernel at 640x480 on one core,
+// strip rows a quarter at a time: 29-44 ms, in order: 20-29). A strip row
+// is four quarters of STRIP_CHUNK columns, lane `lane` taking columns
+// 4 lane .. 4 lane + 3 of each; the columns that two strips share are made
+// twice. The row prefix at a strip's first column, j px, lies in the strip
+// before (at its column px, a multiple of 4: a lane's first) and carries to
+// it through `carries`.
 fn resize_strips(k: u32, lane: u32, wide: bool) {
     let lv = table[k];
     let geo = strip_geo[k];
-    let w = lv.width;
-    let cols = w + 1u;
-    for (var c0 = 0u; c0 < cols; c0 += STRIP_CHUNK) {
-        let x0 = c0 + 4u * lane;
-        let t = taps4(lv, x0);
-        let at = strip_cols(geo, x0);
-        let store = at.some & (x0 < cols);
-        // Table columns past the table's last get zeros, as tile_columns4
-        // gives them.
-        let inside = vec4<u32>(x0) + vec4<u32>(0u, 1u, 2u, 3u) < vec4<u32>(cols);
-        var acc_s = vec4<u32>(0u);
-        var acc_q = vec4<u32>(0u);
-        if store {
-            strips4[at.hi] = acc_s;
-            sq_strips4[at.hi] = acc_q;
-            if at.two {
-                strips4[at.lo] = acc_s;
-                sq_strips4[at.lo] = acc_q;
+    let px = geo.z;
+    // The quarter and the lane of a strip whose first column is the next
+    // strip's first (quarter 4: the column just past the strip).
+    let next_q = px / STRIP_CHUNK;
+    let next_lane = (px % STRIP_CHUNK) / 4u;
+    const ROW: u32 = STRIP_TILE / 4u;
+    const Q: u32 = STRIP_CHUNK / 4u;
+    for (var j = 0u; j < geo.w; j++) {
+        let s0 = j * px + 4u * lane;
+        let at0 = (geo.x + j * geo.y) / 4u + lane;
+        let t0 = taps4(lv, s0);
+        let t1 = taps4(lv, s0 + STRIP_CHUNK);
+        let t2 = taps4(lv, s0 + 2u * STRIP_CHUNK);
+        let t3 = taps4(lv, s0 + 3u * STRIP_CHUNK);
+        var a0 = vec4<u32>(0u);
+        var a1 = vec4<u32>(0u);
+        var a2 = vec4<u32>(0u);
+        var a3 = vec4<u32>(0u);
+        var b0 = vec4<u32>(0u);
+        var b1 = vec4<u32>(0u);
+        var b2 = vec4<u32>(0u);
+        var b3 = vec4<u32>(0u);
+        // Row 0 of the table is zeros.
+        for (var m = 0u; m < 4u; m++) {
+            if s0 + m * STRIP_CHUNK <= lv.width {
+                strips4[at0 + m * Q] = vec4<u32>(0u);
+                sq_strips4[at0 + m * Q] = vec4<u32>(0u);
             }
         }
         for (var y = 0u; y < lv.height; y++) {
-            let v = resized4(lv, t, x0, y, wide);
-            let q = v * v;
-            // In-lane inclusive prefixes of the four pixels.
-            let ps = vec4<u32>(v.x, v.x + v.y, v.x + v.y + v.z, v.x + v.y + v.z + v.w);
-            let pq = vec4<u32>(q.x, q.x + q.y, q.x + q.y + q.z, q.x + q.y + q.z + q.w);
-            let total = vec2<u32>(ps.w, pq.w);
-            var carry = vec2<u32>(0u);
             let row = lv.row_start + y;
-            if (lane == 0u) & (c0 > 0u) {
+            var carry = vec2<u32>(0u);
+            if (lane == 0u) & (j > 0u) {
                 carry = carries[row];
             }
-            let scan = lane_scan(total + carry, lane);
+            let at = at0 + (y + 1u) * ROW;
+            let e0 = strip_quarter(lv, t0, s0, y, lane, carry, &a0, &b0, at, wide);
+            let e1 = strip_quarter(lv, t1, s0 + STRIP_CHUNK, y, lane, e0.scan.total, &a1, &b1, at + Q, wide);
+            let e2 = strip_quarter(lv, t2, s0 + 2u * STRIP_CHUNK, y, lane, e1.scan.total, &a2, &b2, at + 2u * Q, wide);
+            let e3 = strip_quarter(lv, t3, s0 + 3u * STRIP_CHUNK, y, lane, e2.scan.total, &a3, &b3, at + 3u * Q, wide);
+            let b = select(select(e0.before, e1.before, next_q == 1u), select(e2.before, e3.before, next_q == 3u), next_q >= 2u);
+            let next = select(lane_pick(b, lane, next_lane), e3.scan.total, next_q == 4u);
             if lane == 0u {
-                carries[row] = scan.total;
-            }
-            // The row prefix at x0: every pixel before x0.
-            let before = scan.incl - total;
-            let rs = vec4<u32>(before.x) + vec4<u32>(0u, ps.x, ps.y, ps.z);
-            let rq = vec4<u32>(before.y) + vec4<u32>(0u, pq.x, pq.y, pq.z);
-            acc_s += select(vec4<u32>(0u), rs, inside);
-            acc_q += select(vec4<u32>(0u), rq, inside);
-            if store {
-                let r = (y + 1u) * (STRIP_TILE / 4u);
-                strips4[at.hi + r] = acc_s;
-                sq_strips4[at.hi + r] = acc_q;
-                if at.two {
-                    strips4[at.lo + r] = acc_s;
-                    sq_strips4[at.lo + r] = acc_q;
-                }
+                carries[row] = next;
             }
         }
     }

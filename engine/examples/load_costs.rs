@@ -1,7 +1,9 @@
 //! What one 32-bit load at a per-invocation address costs on the adapter,
 //! from a storage buffer (one word or a vec4), a uniform buffer and a
 //! texture (one word or four a texel), and what a storage store costs (one
-//! word or a vec4), against an empty kernel: the cost model behind the
+//! word or a vec4; vec4s over 8 MiB a quarter row at a time, as the
+//! pyramid's strips once were, and in order), against an empty kernel: the
+//! cost model behind the
 //! engine's choice of buffers on CPU adapters (on llvmpipe a storage load is
 //! a per-lane loop, a uniform one a plain gather; stores cost less than
 //! loads). Then what a branch costs:
@@ -64,6 +66,21 @@ fn store_words(@builtin(global_invocation_id) g: vec3<u32>) {
 @compute @workgroup_size(64)
 fn store_vec4(@builtin(global_invocation_id) g: vec3<u32>) {
     for (var k = 0u; k < 8u; k++) { wide4[addr(g.x, k) & 0x3ffffu] = vec4<u32>(g.x + k); }
+    out[g.x] = g.x;
+}
+
+// vec4 stores over 8 MiB, 8 lanes side by side (128 bytes) as in the
+// pyramid's strips: rows of 128 bytes every 512 (a strip's columns a
+// quarter at a time), and the same stores in order (whole 512-byte rows).
+@compute @workgroup_size(64)
+fn store_strided(@builtin(global_invocation_id) g: vec3<u32>) {
+    for (var k = 0u; k < 8u; k++) { wide4[g.x % 8u + (((g.x / 8u) * 8u + k) & 0x3fffu) * 32u] = vec4<u32>(g.x + k); }
+    out[g.x] = g.x;
+}
+
+@compute @workgroup_size(64)
+fn store_in_order(@builtin(global_invocation_id) g: vec3<u32>) {
+    for (var k = 0u; k < 8u; k++) { wide4[g.x % 8u + 8u * (k % 4u) + (((g.x / 8u) * 2u + k / 4u) & 0x3fffu) * 32u] = vec4<u32>(g.x + k); }
     out[g.x] = g.x;
 }
 
@@ -189,13 +206,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     });
     let wide = dev.create_buffer(&wgpu::BufferDescriptor {
         label: None,
-        size: 4 << 20,
+        size: 8 << 20,
         usage: wgpu::BufferUsages::STORAGE,
         mapped_at_creation: false,
     });
     let mut empty_ms = 0.0;
     let mut all_ms = 0.0;
-    let kernels = ["empty", "from_storage", "from_storage4", "store_words", "store_vec4", "from_uniform", "from_texture", "from_texture4", "branch_all", "branch_batches", "branch_lanes"];
+    let kernels = ["empty", "from_storage", "from_storage4", "store_words", "store_vec4", "store_strided", "store_in_order", "from_uniform", "from_texture", "from_texture4", "branch_all", "branch_batches", "branch_lanes"];
     for entry in kernels {
         let pipeline = gpu.compute_pipeline(entry, &module, entry)?;
         let mut entries = vec![wgpu::BindGroupEntry { binding: 0, resource: out.as_entire_binding() }];
@@ -203,7 +220,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "from_storage" => entries.push(wgpu::BindGroupEntry { binding: 1, resource: storage.as_entire_binding() }),
             "from_storage4" => entries.push(wgpu::BindGroupEntry { binding: 6, resource: storage.as_entire_binding() }),
             "store_words" => entries.push(wgpu::BindGroupEntry { binding: 7, resource: wide.as_entire_binding() }),
-            "store_vec4" => entries.push(wgpu::BindGroupEntry { binding: 8, resource: wide.as_entire_binding() }),
+            "store_vec4" | "store_strided" | "store_in_order" => {
+                entries.push(wgpu::BindGroupEntry { binding: 8, resource: wide.as_entire_binding() });
+            }
             "from_uniform" => entries.push(wgpu::BindGroupEntry { binding: 2, resource: uniform.as_entire_binding() }),
             "from_texture" => entries.push(wgpu::BindGroupEntry { binding: 3, resource: wgpu::BindingResource::TextureView(&view) }),
             "from_texture4" => entries.push(wgpu::BindGroupEntry { binding: 4, resource: wgpu::BindingResource::TextureView(&view4) }),
@@ -250,6 +269,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     "from_storage4" => "load of 4 words",
                     "store_words" => "store",
                     "store_vec4" => "store of 4 words",
+                    "store_strided" => "store of 4 words (8 MiB, 128 of every 512 bytes)",
+                    "store_in_order" => "store of 4 words (8 MiB, in order)",
                     _ => "load",
                 };
                 println!("{entry:14} {ms:8.3} ms  {ns:.2} ns a {what} per invocation");

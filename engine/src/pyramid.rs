@@ -117,8 +117,9 @@ pub struct StripTarget {
     pub squares: wgpu::Buffer,
     /// Per level: its first strip's first word, the words of a strip (a
     /// multiple of `STRIP_TILE`), the strips' column pitch (a multiple of 4,
-    /// at least `STRIP_TILE / 2`, so that a column lies in one strip or
-    /// two) and how many strips it has (at least one).
+    /// from `STRIP_TILE / 2`, so that a column lies in one strip or two, to
+    /// `STRIP_TILE`, so that the strips leave no column out) and how many
+    /// strips it has (at least one).
     pub geometry: Vec<[u32; 4]>,
 }
 
@@ -137,8 +138,13 @@ impl StripTarget {
         let words = self.sums.size().min(self.squares.size()) / 4;
         for (k, (&[base, strip, pitch, n], l)) in self.geometry.iter().zip(levels).enumerate() {
             let bad = |why: &str| Err(input(format!("level {k} strips (first word {base}, {strip} words, pitch {pitch}, {n} strips): {why}")));
-            if n == 0 || !pitch.is_multiple_of(4) || pitch < STRIP_TILE / 2 || !strip.is_multiple_of(STRIP_TILE) || !base.is_multiple_of(4) {
-                return bad("want a strip or more, a pitch that is a multiple of 4 and at least half a strip, whole rows");
+            if n == 0
+                || !pitch.is_multiple_of(4)
+                || !(STRIP_TILE / 2..=STRIP_TILE).contains(&pitch)
+                || !strip.is_multiple_of(STRIP_TILE)
+                || !base.is_multiple_of(4)
+            {
+                return bad("want a strip or more, a pitch that is a multiple of 4 from half a strip to a strip, whole rows");
             }
             if u64::from(strip) < (u64::from(l.height) + 1) * u64::from(STRIP_TILE) {
                 return bad("fewer rows than the level's table");
@@ -165,7 +171,8 @@ pub fn subgroup_scan_source(src: &str) -> Result<String, GpuError> {
          \x20   s += select(vec2<u32>(0u), subgroupShuffleUp(s, 1u), lane >= 1u);\n\
          \x20   s += select(vec2<u32>(0u), subgroupShuffleUp(s, 2u), lane >= 2u);\n\
          \x20   s += select(vec2<u32>(0u), subgroupShuffleUp(s, 4u), lane >= 4u);\n\
-         \x20   return LaneScan(s, subgroupBroadcast(s, STRIP_WG - 1u));\n}}\n{}",
+         \x20   return LaneScan(s, subgroupBroadcast(s, STRIP_WG - 1u));\n}}\n\n\
+         fn lane_pick(v: vec2<u32>, lane: u32, src: u32) -> vec2<u32> {{\n    return subgroupShuffle(v, src);\n}}\n{}",
         &src[..begin],
         &src[end..],
     ))
