@@ -188,6 +188,43 @@ fn level_of_row(r: u32) -> u32 {
     return lo;
 }
 
+// Resized row y's source rows, as the offsets b0 and b1 of their first
+// pixels, and its vertical weight cy (resize_linear_exact's): a First or
+// Last row alone has cy = 0, and (h * ONE + 2^15) >> 16 = (h + 2^7) >> 8 is
+// its rounding.
+struct SourceRows {
+    b0: u32,
+    b1: u32,
+    cy: u32,
+}
+
+fn source_rows(lv: Level, y: u32) -> SourceRows {
+    let yt = ytap(lv.ytap_off + y);
+    let ykind = yt >> 25u;
+    let ylerp = ykind == TAP_LERP;
+    let r0 = select(select(0u, params.height - 1u, ykind == TAP_LAST), yt & 0xffffu, ylerp);
+    let cy = select(0u, (yt >> 16u) & 0x1ffu, ylerp);
+    let r1 = min(r0 + 1u, params.height - 1u);
+    return SourceRows(r0 * params.width, r1 * params.width, cy);
+}
+
+// A packed x tap's first sample offset and weight c1: straight-line for
+// every kind (llvmpipe runs both sides of a branch): First is offset 0 and
+// Last its offset, both with c1 = 0.
+fn x_tap(t: u32) -> vec2<u32> {
+    let kind = t >> 25u;
+    return vec2<u32>(select(t & 0xffffu, 0u, kind == TAP_FIRST), select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP));
+}
+
+// One resized pixel from its samples at bytes i0 (upper source row, in the
+// 32 bytes of texels a_lo, a_hi) and i1 (lower row, c_lo, c_hi), with the
+// weights c1 (across) and cy (down).
+fn lerp_pixel(a_lo: vec4<u32>, a_hi: vec4<u32>, c_lo: vec4<u32>, c_hi: vec4<u32>, i0: u32, i1: u32, c1: u32, cy: u32) -> u32 {
+    let h0 = (ONE - c1) * byte_at(a_lo, a_hi, i0) + c1 * byte_at(a_lo, a_hi, i0 + 1u);
+    let h1 = (ONE - c1) * byte_at(c_lo, c_hi, i1) + c1 * byte_at(c_lo, c_hi, i1 + 1u);
+    return min((h0 * (ONE - cy) + h1 * cy + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
+}
+
 // Table row r of its level, `chunk` output pixels at a time: row 0 is zeros,
 // row Y + 1 the prefix sums of resized row Y. For each chunk the two source
 // rows' samples come from two texels each, fetched once: those from the
@@ -210,24 +247,14 @@ fn resize_row(r: u32, chunk: u32) {
         }
         return;
     }
-    // The vertical tap of resized row y - 1 (resize_linear_exact's): a First
-    // or Last row alone has c1 = 0, and (h * ONE + 2^15) >> 16 = (h + 2^7) >> 8
-    // is its rounding.
-    let yt = ytap(lv.ytap_off + y - 1u);
-    let ykind = yt >> 25u;
-    let ylerp = ykind == TAP_LERP;
-    let r0 = select(select(0u, params.height - 1u, ykind == TAP_LAST), yt & 0xffffu, ylerp);
-    let cy = select(0u, (yt >> 16u) & 0x1ffu, ylerp);
-    let r1 = min(r0 + 1u, params.height - 1u);
-    let b0 = r0 * params.width;
-    let b1 = r1 * params.width;
+    // Resized row y - 1.
+    let src = source_rows(lv, y - 1u);
+    let b0 = src.b0;
+    let b1 = src.b1;
     var acc_s = 0u;
     var acc_q = 0u;
     for (var x = 0u; x < w; x += chunk) {
-        // Straight-line for every kind of tap (llvmpipe runs both sides of
-        // a branch): First is offset 0 and Last its offset, both with c1 = 0.
-        let t0 = xtap(lv.tap_off + x);
-        let first = select(t0 & 0xffffu, 0u, (t0 >> 25u) == TAP_FIRST);
+        let first = x_tap(xtap(lv.tap_off + x)).x;
         let q0 = (b0 + first) >> 4u;
         let q1 = (b1 + first) >> 4u;
         let a_lo = gray_quad(q0);
@@ -237,15 +264,8 @@ fn resize_row(r: u32, chunk: u32) {
         for (var j = 0u; j < chunk; j++) {
             let xj = x + j;
             if (xj < w) {
-                let t = xtap(lv.tap_off + xj);
-                let kind = t >> 25u;
-                let off = select(t & 0xffffu, 0u, kind == TAP_FIRST);
-                let c1 = select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP);
-                let i0 = b0 + off - (q0 << 4u);
-                let i1 = b1 + off - (q1 << 4u);
-                let h0 = (ONE - c1) * byte_at(a_lo, a_hi, i0) + c1 * byte_at(a_lo, a_hi, i0 + 1u);
-                let h1 = (ONE - c1) * byte_at(c_lo, c_hi, i1) + c1 * byte_at(c_lo, c_hi, i1 + 1u);
-                let v = min((h0 * (ONE - cy) + h1 * cy + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
+                let t = x_tap(xtap(lv.tap_off + xj));
+                let v = lerp_pixel(a_lo, a_hi, c_lo, c_hi, b0 + t.x - (q0 << 4u), b1 + t.x - (q1 << 4u), t.y, src.cy);
                 acc_s += v;
                 acc_q += v * v;
                 ii[so + xj + 1u] = acc_s;
@@ -320,7 +340,8 @@ struct LaneScan {
 // The scan across a workgroup's STRIP_WG lanes, through workgroup memory.
 // engine/src/pyramid.rs `subgroup_scan_source` puts subgroup shuffles here
 // where the workgroup is one subgroup (llvmpipe at 256 bits): on llvmpipe a
-// workgroup-memory read is a per-lane loop, a shuffle a vector permute.
+// workgroup-memory read is a per-lane loop, a shuffle a vector permute, and
+// this form made the pass 7-8x slower (the cascade does not use it there).
 var<workgroup> scan_wg: array<vec2<u32>, STRIP_WG>;
 
 // The lane's index in the scan's order.
@@ -366,10 +387,9 @@ fn taps4(lv: Level, x0: u32) -> Taps4 {
     var off = vec4<u32>(0u);
     var c1 = vec4<u32>(0u);
     for (var k = 0u; k < 4u; k++) {
-        let t = xtap(lv.tap_off + min(x0 + k, lv.width - 1u));
-        let kind = t >> 25u;
-        off[k] = select(t & 0xffffu, 0u, kind == TAP_FIRST);
-        c1[k] = select(0u, (t >> 16u) & 0x1ffu, kind == TAP_LERP);
+        let t = x_tap(xtap(lv.tap_off + min(x0 + k, lv.width - 1u)));
+        off[k] = t.x;
+        c1[k] = t.y;
     }
     return Taps4(off, c1);
 }
@@ -379,14 +399,9 @@ fn taps4(lv: Level, x0: u32) -> Taps4 {
 // the four pixels' samples lie in the two texels from the first one's on
 // (chunk_fits), else each pixel fetches its own two.
 fn resized4(lv: Level, t: Taps4, x0: u32, y: u32, wide: bool) -> vec4<u32> {
-    let yt = ytap(lv.ytap_off + y);
-    let ykind = yt >> 25u;
-    let ylerp = ykind == TAP_LERP;
-    let r0 = select(select(0u, params.height - 1u, ykind == TAP_LAST), yt & 0xffffu, ylerp);
-    let cy = select(0u, (yt >> 16u) & 0x1ffu, ylerp);
-    let r1 = min(r0 + 1u, params.height - 1u);
-    let b0 = r0 * params.width;
-    let b1 = r1 * params.width;
+    let src = source_rows(lv, y);
+    let b0 = src.b0;
+    let b1 = src.b1;
     var a_lo = gray_quad((b0 + t.off.x) >> 4u);
     var a_hi = gray_quad(((b0 + t.off.x) >> 4u) + 1u);
     var c_lo = gray_quad((b1 + t.off.x) >> 4u);
@@ -401,12 +416,7 @@ fn resized4(lv: Level, t: Taps4, x0: u32, y: u32, wide: bool) -> vec4<u32> {
             c_lo = gray_quad(q1);
             c_hi = gray_quad(q1 + 1u);
         }
-        let c1 = t.c1[k];
-        let i0 = b0 + t.off[k] - (q0 << 4u);
-        let i1 = b1 + t.off[k] - (q1 << 4u);
-        let h0 = (ONE - c1) * byte_at(a_lo, a_hi, i0) + c1 * byte_at(a_lo, a_hi, i0 + 1u);
-        let h1 = (ONE - c1) * byte_at(c_lo, c_hi, i1) + c1 * byte_at(c_lo, c_hi, i1 + 1u);
-        let p = min((h0 * (ONE - cy) + h1 * cy + (1u << (2u * COEF_BITS - 1u))) >> (2u * COEF_BITS), 255u);
+        let p = lerp_pixel(a_lo, a_hi, c_lo, c_hi, b0 + t.off[k] - (q0 << 4u), b1 + t.off[k] - (q1 << 4u), t.c1[k], src.cy);
         v[k] = select(0u, p, x0 + k < lv.width);
     }
     return v;
