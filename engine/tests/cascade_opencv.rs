@@ -196,8 +196,10 @@ fn gpu_raw_candidates_equal_cpu_twin() {
             let levels = scale_levels(&c, w, h, &params()).unwrap();
             assert_eq!(gc.pyramid().unwrap().levels().len(), levels.len());
             // Both cascades' tiles lie a multiple of 4 columns apart and
-            // have no tilted features: the pyramid writes the tiled strips.
-            assert_eq!(gc.pyramid().unwrap().writes_strips(), space == IntegralSpace::Tiles, "{name}");
+            // have no tilted features: the pyramid writes the tiled strips
+            // where the device's subgroups are 8 lanes (llvmpipe's).
+            let strips = space == IntegralSpace::Tiles && gpu.subgroup_size() == Some(marionette_engine::pyramid::STRIP_WG);
+            assert_eq!(gc.pyramid().unwrap().writes_strips(), strips, "{name}");
         }
     }
 }
@@ -262,9 +264,11 @@ fn gpu_pyramid_with_tilted_and_lbp_cascades_equals_cpu_twin() {
     }
 }
 
-/// A device without subgroups (`GpuOptions::no_subgroups`): the pyramid's
-/// strips scan rows through workgroup memory, the cooperative phases add
-/// their lanes' sums there too; the raw candidates are the CPU twin's.
+/// A device without subgroups (`GpuOptions::no_subgroups`): the tiled path
+/// keeps the rows and columns passes (the pyramid's strips would scan rows
+/// through workgroup memory, slower; tests/pyramid_gpu.rs checks that form),
+/// the cooperative phases add their lanes' sums through workgroup memory;
+/// the raw candidates are the CPU twin's.
 #[test]
 fn without_subgroups_the_tiled_path_equals_the_cpu_twin() {
     let Some(dir) = shared_dir() else { return };
@@ -281,7 +285,7 @@ fn without_subgroups_the_tiled_path_equals_the_cpu_twin() {
     let (gpu_raw, cpu_raw) = gpu_and_twin(&gpu, &mut gc, &c, &rgb, &params());
     eprintln!("no subgroups: gpu {} cpu {}", gpu_raw.len(), cpu_raw.len());
     assert!(!cpu_raw.is_empty(), "candidates on the face");
-    assert!(gc.pyramid().unwrap().writes_strips());
+    assert!(!gc.pyramid().unwrap().writes_strips());
     assert_eq!(gpu_raw, cpu_raw);
 }
 

@@ -14,14 +14,14 @@
 //! the row prefixes the pyramid left in the packed integral buffer through
 //! uniform views of it too, a band of rows a dispatch ([`column_bands`]:
 //! 59-98 -> 33-47 ms at 640x480 on one core). Where every layer's strips
-//! lie a multiple of 4 columns apart and there are no tilted sums, the
-//! pyramid writes the strips itself as it resizes
-//! ([`TiledPlan::strip_target`], `resize_strips_*` in
+//! lie a multiple of 4 columns apart, there are no tilted sums and the
+//! device has subgroups of 8 lanes, the pyramid writes the strips itself as
+//! it resizes ([`TiledPlan::strip_target`], `resize_strips_*` in
 //! `shaders/pyramid.wgsl`): no row prefixes in memory and no columns pass
-//! (resize, rows and columns 41-54 -> 25-26 ms at 640x480 on one core).
+//! (resize, rows and columns 42-53 -> 19-30 ms at 640x480 on one core).
 //! `tile_pack` copies the tilted sums out of the packed integral buffer
-//! into tiles of their own. Then every pass runs once per tile (its bind group binds the
-//! tile's slices) and each tile keeps its survivors in its own region of the
+//! into tiles of their own. Then every pass runs once per tile (its bind
+//! group binds the tile's slices) and each tile keeps its survivors in its own region of the
 //! lists, so that the next pass of a tile reads its own survivors only. The
 //! first is OpenCV's walk along each grid row (`tile_walk`: the window after
 //! a stage-0 failure is skipped, not evaluated; the skin gate's plan runs a
@@ -690,9 +690,7 @@ pub(super) struct TiledPlan {
     total_rows: u32,
     /// The list the last phase writes the candidates to.
     pub final_list: usize,
-    /// The strips as the pyramid can fill them itself, where every layer's
-    /// strips lie a multiple of 4 columns apart and there are no tilted
-    /// sums ([`Self::strip_target`]).
+    /// The strips as the pyramid can fill them itself ([`Self::strip_target`]).
     strip_target: Option<StripTarget>,
 }
 
@@ -878,8 +876,13 @@ impl TiledPlan {
         // The squared sums in strips of the same layout, which the
         // variance test reads through uniform views as the sums.
         let sq_strips = strip_buffer("cascade squared-sum strips");
+        // The pyramid's strips pass where its workgroup is one subgroup: its
+        // workgroup-memory scan took 109-135 ms at 640x480 on one core on
+        // llvmpipe against 16 ms by shuffles, and the rows and columns
+        // passes 42-53.
         let quads = inp.layer_tiles.iter().all(|lt| lt.pitch.is_multiple_of(4));
-        let strip_target = (!tilted && quads).then(|| StripTarget {
+        let one_subgroup = gpu.subgroup_size() == Some(crate::pyramid::STRIP_WG);
+        let strip_target = (!tilted && quads && one_subgroup).then(|| StripTarget {
             sums: strips.clone(),
             squares: sq_strips.clone(),
             geometry: strips_at.layers.iter().zip(inp.layer_tiles).map(|(&(base, strip), lt)| [base, strip, lt.pitch, lt.tiles_x]).collect(),
@@ -1155,8 +1158,9 @@ impl TiledPlan {
 
     /// Where the pyramid can write the finished sums itself (its
     /// `resize_strips_*`, in place of [`Self::record_columns`]): every
-    /// layer's strips, where each layer's lie a multiple of 4 columns apart
-    /// and the cascade has no tilted features.
+    /// layer's strips, where each layer's lie a multiple of 4 columns apart,
+    /// the cascade has no tilted features and the device's subgroups are
+    /// the strips workgroup's [`crate::pyramid::STRIP_WG`] lanes (llvmpipe).
     pub fn strip_target(&self) -> Option<&StripTarget> {
         self.strip_target.as_ref()
     }
