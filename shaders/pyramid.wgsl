@@ -341,7 +341,7 @@ struct LaneScan {
 // engine/src/pyramid.rs `subgroup_scan_source` puts subgroup shuffles here
 // where the workgroup is one subgroup (llvmpipe at 256 bits): on llvmpipe a
 // workgroup-memory read is a per-lane loop, a shuffle a vector permute, and
-// this form made the pass 7-8x slower (the cascade does not use it there).
+// this form made the pass 6.5-8x slower (the cascade does not use it there).
 var<workgroup> scan_wg: array<vec2<u32>, STRIP_WG>;
 
 // The lane's index in the scan's order.
