@@ -426,8 +426,9 @@ fn resized4(lv: Level, t: Taps4, x0: u32, y: u32, wide: bool) -> vec4<u32> {
 // resized row y (t: their taps), whose row prefixes are the prefix up to
 // pixel x0 - 1 (the lanes before it, and before them `carry`, which lane 0
 // adds in) plus its pixels x0 .. x0 + 2. Adds them to the columns' sums
-// (acc_s, acc_q) and stores those at vec4 `at` of both strips; returns the
-// scan, whose total is the row prefix after the quarter's last pixel.
+// (acc_s, acc_q) and stores those at vec4 `at` of the sums' and the squared
+// sums' strips; returns the scan, whose total is the row prefix after the
+// quarter's last pixel.
 struct Quarter {
     scan: LaneScan,
     // The row prefix at the lane's first column.

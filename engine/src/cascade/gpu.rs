@@ -520,7 +520,7 @@ impl GpuCascade {
         let tiled = match space {
             IntegralSpace::Storage => TiledSource { src: shader_source(cascade)?, bound: Vec::new(), windows: Vec::new() },
             IntegralSpace::Tiles => {
-                let reduce = CoopReduce::for_device(gpu.adapter(), gpu.device());
+                let reduce = CoopReduce::for_gpu(gpu);
                 tracing::debug!(?reduce, "cascade: the cooperative phases' reduction");
                 tiled_source(cascade, &shader_source(cascade)?, &groups, &phases, reduce)?
             }

@@ -436,22 +436,15 @@ pub enum CoopReduce {
     /// By `subgroupAdd`, without memory or barrier: adapters with
     /// `Features::SUBGROUP` whose subgroups are exactly [`COOP`] lanes
     /// (llvmpipe at 256 bits), where the workgroup is one subgroup
-    /// ([`CoopReduce::for_device`]).
+    /// ([`CoopReduce::for_gpu`]).
     Subgroup,
 }
 
 impl CoopReduce {
-    /// Subgroup where `adapter` and `device` allow it, else workgroup.
-    pub fn for_device(adapter: &wgpu::Adapter, device: &wgpu::Device) -> Self {
-        let info = adapter.get_info();
-        if device.features().contains(wgpu::Features::SUBGROUP)
-            && info.subgroup_min_size == COOP
-            && info.subgroup_max_size == COOP
-        {
-            Self::Subgroup
-        } else {
-            Self::Workgroup
-        }
+    /// Subgroup where the device's subgroups are [`COOP`] lanes
+    /// ([`Gpu::subgroup_size`]), else workgroup.
+    pub fn for_gpu(gpu: &Gpu) -> Self {
+        if gpu.subgroup_size() == Some(COOP) { Self::Subgroup } else { Self::Workgroup }
     }
 }
 
@@ -494,6 +487,15 @@ pub struct LayerTiles {
     pub tiles_x: u32,
     pub block: (u32, u32),
     pub pitch: u32,
+}
+
+impl LayerTiles {
+    /// Whether the strips lie a multiple of 4 columns apart, so that four
+    /// columns from a multiple of 4 lie side by side in every strip that
+    /// holds them (`tile_columns4`'s and the pyramid's vec4 stores).
+    pub fn quad(&self) -> bool {
+        self.pitch.is_multiple_of(4)
+    }
 }
 
 /// The tiles of every layer, row by row, and each layer's tile grid. A full
@@ -739,7 +741,7 @@ pub fn column_bands(
     };
     let mut out = Vec::new();
     for (k, ((o, &rows), lt)) in offsets.iter().zip(ii_rows).zip(per_layer).enumerate() {
-        let quad = lt.pitch.is_multiple_of(4);
+        let quad = lt.quad();
         let stride = u64::from(o.stride);
         let mut r0 = 0u32;
         while r0 < rows {
@@ -880,7 +882,7 @@ impl TiledPlan {
         // workgroup-memory scan took 109-135 ms at 640x480 on one core on
         // llvmpipe against 16 ms by shuffles, and the rows and columns
         // passes 42-53.
-        let quads = inp.layer_tiles.iter().all(|lt| lt.pitch.is_multiple_of(4));
+        let quads = inp.layer_tiles.iter().all(LayerTiles::quad);
         let one_subgroup = gpu.subgroup_size() == Some(crate::pyramid::STRIP_WG);
         let strip_target = (!tilted && quads && one_subgroup).then(|| StripTarget {
             sums: strips.clone(),
