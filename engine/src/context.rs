@@ -6,6 +6,7 @@
 //! here panics: validation errors are caught by error scopes or by the
 //! uncaptured-error handler and come back as [`GpuError`].
 
+use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -160,6 +161,15 @@ pub struct Gpu {
     /// Set by the device-lost callback.
     lost: Arc<Mutex<Option<String>>>,
     wait: WaitPolicy,
+    /// Compiled kernels ([`Gpu::kernel`]).
+    kernels: Arc<Mutex<KernelCache>>,
+}
+
+/// The kernels [`Gpu::kernel`] compiled: by WGSL source, its module and
+/// its pipelines by entry point.
+#[derive(Debug, Default)]
+struct KernelCache {
+    modules: HashMap<String, (wgpu::ShaderModule, HashMap<String, wgpu::ComputePipeline>)>,
 }
 
 impl Gpu {
@@ -303,7 +313,7 @@ impl Gpu {
             timestamp_queries: features.contains(wgpu::Features::TIMESTAMP_QUERY),
         };
         tracing::info!(adapter = %report.name, backend = %report.backend, "GPU ready");
-        Ok(Self { device, queue, adapter, report: Arc::new(report), uncaptured, lost, wait })
+        Ok(Self { device, queue, adapter, report: Arc::new(report), uncaptured, lost, wait, kernels: Arc::default() })
     }
 
     pub fn device(&self) -> &wgpu::Device {
@@ -429,6 +439,38 @@ impl Gpu {
             })
         })
         .map_err(|e| GpuError::Shader { label: format!("{label}::{entry_point}"), message: e.to_string() })
+    }
+
+    /// The compute pipeline of `entry` in WGSL `source` (automatic layout),
+    /// compiled once per device: a later call with the same source and
+    /// entry point returns the same pipeline. For kernels whose owners are
+    /// made again and again (the cascade's pyramid, once per frame size and
+    /// run of levels): on llvmpipe every pipeline is a JIT compilation, and
+    /// a pyramid's took about a quarter of a second. Errors as
+    /// [`Gpu::shader`] and [`Gpu::compute_pipeline`].
+    pub fn kernel(&self, label: &str, source: &str, entry: &str) -> Result<wgpu::ComputePipeline, GpuError> {
+        // The lock is not held while compiling, so that threads sharing the
+        // device compile other kernels meanwhile (two may compile the same
+        // one at once; either result serves). A poisoned lock (a panic
+        // elsewhere while it was held) only costs the cache.
+        let module = {
+            let cache = self.kernels.lock().ok();
+            let cached = cache.as_ref().and_then(|c| c.modules.get(source));
+            if let Some(p) = cached.and_then(|(_, pipelines)| pipelines.get(entry)) {
+                return Ok(p.clone());
+            }
+            cached.map(|(m, _)| m.clone())
+        };
+        let module = match module {
+            Some(m) => m,
+            None => self.shader(label, source)?,
+        };
+        let pipeline = self.compute_pipeline(label, &module, entry)?;
+        if let Ok(mut c) = self.kernels.lock() {
+            let (_, pipelines) = c.modules.entry(source.to_owned()).or_insert_with(|| (module, HashMap::new()));
+            pipelines.entry(entry.to_owned()).or_insert_with(|| pipeline.clone());
+        }
+        Ok(pipeline)
     }
 
     /// Reads a (small) buffer back: copies `src[offset..offset+size]` into a

@@ -319,16 +319,25 @@ struct IntParams {
     diags: u32,
 }
 
+/// A kernel of the pyramid and the bind group it runs with.
 #[derive(Debug)]
-struct Pipelines {
-    gray: wgpu::ComputePipeline,
-    resize_wide: wgpu::ComputePipeline,
-    resize_narrow: wgpu::ComputePipeline,
-    tilted_anti: wgpu::ComputePipeline,
-    tilted_main: wgpu::ComputePipeline,
-    columns: wgpu::ComputePipeline,
-    /// `resize_strips_wide` and `resize_strips_narrow`, with a strip target.
-    strips: Option<(wgpu::ComputePipeline, wgpu::ComputePipeline)>,
+struct Bound {
+    pipeline: wgpu::ComputePipeline,
+    bind_group: wgpu::BindGroup,
+}
+
+/// The kernels after `to_gray`: only those a frame runs are compiled (on
+/// llvmpipe each pipeline is a JIT compilation).
+#[derive(Debug)]
+enum Resize {
+    /// `resize_rows_wide` and `_narrow` (row prefixes into the tables), the
+    /// tilted tables' `tilted_anti` and `tilted_main` (cascades with tilted
+    /// features) and the integral's `columns` pass (unless the target's
+    /// owner finishes the tables itself).
+    Rows { wide: Bound, narrow: Bound, tilted: Option<(Bound, Bound)>, columns: Option<Bound> },
+    /// `resize_strips_wide` and `_narrow`: the finished sums into the
+    /// cascade's strips ([`StripTarget`]).
+    Strips { wide: Bound, narrow: Bound },
 }
 
 /// One dispatch of the pyramid.
@@ -360,13 +369,9 @@ pub struct Pyramid {
     gray: wgpu::Texture,
     gray_view: wgpu::TextureView,
     target: IntegralTarget,
-    pipelines: Pipelines,
-    /// `resize_rows_wide`'s and `resize_rows_narrow`'s bind groups.
-    resize_bg: (wgpu::BindGroup, wgpu::BindGroup),
-    tilted_bg: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
-    columns_bg: wgpu::BindGroup,
-    /// `resize_strips_wide`'s and `resize_strips_narrow`'s bind groups.
-    strips_bg: Option<(wgpu::BindGroup, wgpu::BindGroup)>,
+    /// `to_gray` (its bind group is made per frame).
+    gray_pipeline: wgpu::ComputePipeline,
+    resize: Resize,
     pyr_params: wgpu::Buffer,
 }
 
@@ -487,23 +492,7 @@ impl Pyramid {
         let src = crate::shaders::source("pyramid.wgsl")?;
         let src = if uniform_taps { uniform_taps_source(src)? } else { src.to_owned() };
         let src = if target.strips.is_some() && gpu.subgroup_size() == Some(STRIP_WG) { subgroup_scan_source(&src)? } else { src };
-        let pm = gpu.shader("pyramid.wgsl", &src)?;
-        let im = gpu.shader("integral.wgsl", crate::shaders::source("integral.wgsl")?)?;
-        let pipelines = Pipelines {
-            gray: gpu.compute_pipeline("pyramid", &pm, "to_gray")?,
-            resize_wide: gpu.compute_pipeline("pyramid", &pm, "resize_rows_wide")?,
-            resize_narrow: gpu.compute_pipeline("pyramid", &pm, "resize_rows_narrow")?,
-            tilted_anti: gpu.compute_pipeline("integral", &im, "tilted_anti")?,
-            tilted_main: gpu.compute_pipeline("integral", &im, "tilted_main")?,
-            columns: gpu.compute_pipeline("integral", &im, "columns")?,
-            strips: match target.strips {
-                Some(_) => Some((
-                    gpu.compute_pipeline("pyramid", &pm, "resize_strips_wide")?,
-                    gpu.compute_pipeline("pyramid", &pm, "resize_strips_narrow")?,
-                )),
-                None => None,
-            },
-        };
+        let gray_pipeline = gpu.kernel("pyramid", &src, "to_gray")?;
         let (gray, gray_view) = gray_texture(gpu, width, height)?;
         let dev = gpu.device();
         let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
@@ -545,36 +534,28 @@ impl Pyramid {
             wgpu::BufferUsages::UNIFORM,
         );
         let ii = &target.buffer;
-        // resize_strips_*: each level's strip geometry, and a row prefix
-        // per table row.
-        let strip_bufs = target.strips.as_ref().map(|st| {
-            let mut geo: Vec<u32> = st.geometry.iter().flatten().copied().collect();
-            geo.resize(MAX_LEVELS * 4, 0);
-            let geo = init("pyramid strip geometry", bytemuck::cast_slice(&geo), wgpu::BufferUsages::UNIFORM);
-            let carries = dev.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("pyramid strip row carries"),
-                size: u64::from(layout.rows).max(1) * 8,
-                usage: wgpu::BufferUsages::STORAGE,
-                mapped_at_creation: false,
-            });
-            (st, geo, carries)
-        });
-        let (resize_bg, tilted_bg, columns_bg, strips_bg) = gpu.scoped(|| {
-            let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (6, &ytaps_buf), (8, ii)];
-            let views = [(7, &gray_view)];
-            let resize_bg = (
-                bind(gpu, "pyramid resize_rows_wide", &pipelines.resize_wide, &buffers, &views),
-                bind(gpu, "pyramid resize_rows_narrow", &pipelines.resize_narrow, &buffers, &views),
-            );
-            let tilted_bg = tilted.then(|| {
-                let e = [(0, &int_params), (1, &table), (3, ii)];
-                (
-                    bind(gpu, "integral tilted_anti", &pipelines.tilted_anti, &e, &[]),
-                    bind(gpu, "integral tilted_main", &pipelines.tilted_main, &e, &[]),
-                )
-            });
-            let columns_bg = bind(gpu, "integral columns", &pipelines.columns, &[(0, &int_params), (1, &table), (3, ii)], &[]);
-            let strips_bg = pipelines.strips.as_ref().zip(strip_bufs.as_ref()).map(|((wide, narrow), (st, geo, carries))| {
+        let views = [(7, &gray_view)];
+        // Kernel `entry` of `source` (shaders/`label`.wgsl, compiled once
+        // per device) and its bind group of `buffers` (and the gray view,
+        // for the resize kernels).
+        let bound = |label: &str, source: &str, entry: &str, buffers: &[(u32, &wgpu::Buffer)], gray: bool| -> Result<Bound, GpuError> {
+            let pipeline = gpu.kernel(label, source, entry)?;
+            let bind_group = gpu.scoped(|| bind(gpu, &format!("{label} {entry}"), &pipeline, buffers, if gray { &views } else { &[] }))?;
+            Ok(Bound { pipeline, bind_group })
+        };
+        let resize = match target.strips.as_ref() {
+            Some(st) => {
+                // resize_strips_*: each level's strip geometry, and a row
+                // prefix per table row.
+                let mut geo: Vec<u32> = st.geometry.iter().flatten().copied().collect();
+                geo.resize(MAX_LEVELS * 4, 0);
+                let geo = init("pyramid strip geometry", bytemuck::cast_slice(&geo), wgpu::BufferUsages::UNIFORM);
+                let carries = dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("pyramid strip row carries"),
+                    size: u64::from(layout.rows).max(1) * 8,
+                    usage: wgpu::BufferUsages::STORAGE,
+                    mapped_at_creation: false,
+                });
                 let b = [
                     (0, &pyr_params),
                     (3, &table),
@@ -582,13 +563,29 @@ impl Pyramid {
                     (6, &ytaps_buf),
                     (9, &st.sums),
                     (10, &st.squares),
-                    (11, geo),
-                    (12, carries),
+                    (11, &geo),
+                    (12, &carries),
                 ];
-                (bind(gpu, "pyramid resize_strips_wide", wide, &b, &views), bind(gpu, "pyramid resize_strips_narrow", narrow, &b, &views))
-            });
-            (resize_bg, tilted_bg, columns_bg, strips_bg)
-        })?;
+                Resize::Strips { wide: bound("pyramid", &src, "resize_strips_wide", &b, true)?, narrow: bound("pyramid", &src, "resize_strips_narrow", &b, true)? }
+            }
+            None => {
+                let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (6, &ytaps_buf), (8, ii)];
+                let ints = [(0, &int_params), (1, &table), (3, ii)];
+                let im = crate::shaders::source("integral.wgsl")?;
+                let tilted_k = if tilted {
+                    Some((bound("integral", im, "tilted_anti", &ints, false)?, bound("integral", im, "tilted_main", &ints, false)?))
+                } else {
+                    None
+                };
+                let columns = if target.columns { Some(bound("integral", im, "columns", &ints, false)?) } else { None };
+                Resize::Rows {
+                    wide: bound("pyramid", &src, "resize_rows_wide", &buffers, true)?,
+                    narrow: bound("pyramid", &src, "resize_rows_narrow", &buffers, true)?,
+                    tilted: tilted_k,
+                    columns,
+                }
+            }
+        };
         tracing::debug!(width, height, levels = levels.len(), "pyramid planned");
         Ok(Self {
             width,
@@ -599,11 +596,8 @@ impl Pyramid {
             gray,
             gray_view,
             target,
-            pipelines,
-            resize_bg,
-            tilted_bg,
-            columns_bg,
-            strips_bg,
+            gray_pipeline,
+            resize,
             pyr_params,
         })
     }
@@ -652,16 +646,15 @@ impl Pyramid {
         }
         gpu.scoped(|| {
             let views = [(1, frame.view()), (2, &self.gray_view)];
-            bind(gpu, "pyramid gray", &self.pipelines.gray, &[(0, &self.pyr_params)], &views)
+            bind(gpu, "pyramid gray", &self.gray_pipeline, &[(0, &self.pyr_params)], &views)
         })
     }
 
     /// The dispatches of one frame, in order.
     fn steps<'a>(&'a self, gray_bg: &'a wgpu::BindGroup) -> Vec<Step<'a>> {
-        let pl = &self.pipelines;
         let mut out = vec![Step {
             name: "gray",
-            pipeline: &pl.gray,
+            pipeline: &self.gray_pipeline,
             bind_group: gray_bg,
             dims: dispatch_dims((self.width * self.height).div_ceil(16), 256),
         }];
@@ -669,33 +662,35 @@ impl Pyramid {
             return out;
         }
         let lay = &self.layout;
-        // The resize and the cascade's tiled sums: a workgroup a level.
-        if let (Some((wide, narrow)), Some((wide_bg, narrow_bg))) = (&pl.strips, &self.strips_bg) {
-            let n = lay.table.len() as u32;
-            if lay.wide_levels > 0 {
-                out.push(Step { name: "resize + strips (chunks of 4)", pipeline: wide, bind_group: wide_bg, dims: (lay.wide_levels, 1) });
+        let step = |name, k: &'a Bound, dims| Step { name, pipeline: &k.pipeline, bind_group: &k.bind_group, dims };
+        match &self.resize {
+            // The resize and the cascade's tiled sums: a workgroup a level.
+            Resize::Strips { wide, narrow } => {
+                let n = lay.table.len() as u32;
+                if lay.wide_levels > 0 {
+                    out.push(step("resize + strips (chunks of 4)", wide, (lay.wide_levels, 1)));
+                }
+                if n > lay.wide_levels {
+                    out.push(step("resize + strips (pixel by pixel)", narrow, (n - lay.wide_levels, 1)));
+                }
             }
-            if n > lay.wide_levels {
-                out.push(Step { name: "resize + strips (pixel by pixel)", pipeline: narrow, bind_group: narrow_bg, dims: (n - lay.wide_levels, 1) });
+            // The resize and the integral rows: one invocation per table
+            // row; then the tilted tables and the columns.
+            Resize::Rows { wide, narrow, tilted, columns } => {
+                if lay.wide_rows > 0 {
+                    out.push(step("resize + rows (chunks of 4)", wide, dispatch_dims(lay.wide_rows, 64)));
+                }
+                if lay.rows > lay.wide_rows {
+                    out.push(step("resize + rows (pixel by pixel)", narrow, dispatch_dims(lay.rows - lay.wide_rows, 64)));
+                }
+                if let Some((anti, main)) = tilted {
+                    out.push(step("tilted anti", anti, dispatch_dims(lay.diags, 64)));
+                    out.push(step("tilted main", main, dispatch_dims(lay.diags, 64)));
+                }
+                if let Some(columns) = columns {
+                    out.push(step("integral columns", columns, dispatch_dims(lay.cols, 64)));
+                }
             }
-            return out;
-        }
-        // The resize and the integral rows: one invocation per table row.
-        let (wide_bg, narrow_bg) = &self.resize_bg;
-        if lay.wide_rows > 0 {
-            let dims = dispatch_dims(lay.wide_rows, 64);
-            out.push(Step { name: "resize + rows (chunks of 4)", pipeline: &pl.resize_wide, bind_group: wide_bg, dims });
-        }
-        if lay.rows > lay.wide_rows {
-            let dims = dispatch_dims(lay.rows - lay.wide_rows, 64);
-            out.push(Step { name: "resize + rows (pixel by pixel)", pipeline: &pl.resize_narrow, bind_group: narrow_bg, dims });
-        }
-        if let Some((anti, main)) = &self.tilted_bg {
-            out.push(Step { name: "tilted anti", pipeline: &pl.tilted_anti, bind_group: anti, dims: dispatch_dims(lay.diags, 64) });
-            out.push(Step { name: "tilted main", pipeline: &pl.tilted_main, bind_group: main, dims: dispatch_dims(lay.diags, 64) });
-        }
-        if self.target.columns {
-            out.push(Step { name: "integral columns", pipeline: &pl.columns, bind_group: &self.columns_bg, dims: dispatch_dims(lay.cols, 64) });
         }
         out
     }
@@ -725,7 +720,7 @@ impl Pyramid {
     /// Whether the pyramid writes the cascade's tiled sums (a strip
     /// target) rather than the tables' sums and squared sums.
     pub fn writes_strips(&self) -> bool {
-        self.strips_bg.is_some()
+        matches!(self.resize, Resize::Strips { .. })
     }
 
     /// Whether the tilted tables are computed.

@@ -67,3 +67,28 @@ fn every_wait_policy_reads_back_the_same_bytes() {
         gpu.wait().expect("an idle queue waits at once");
     }
 }
+
+#[test]
+fn kernels_compile_once_per_source_and_entry() {
+    let Some(gpu) = test_gpu() else { return };
+    let src = "@compute @workgroup_size(1) fn one() {}\n@compute @workgroup_size(1) fn two() {}";
+    let a = gpu.kernel("cached", src, "one").unwrap();
+    // The same source and entry point: the same pipeline, from the cache
+    // (a clone of the Gpu shares it).
+    assert_eq!(a, gpu.kernel("cached", src, "one").unwrap());
+    assert_eq!(a, gpu.clone().kernel("cached", src, "one").unwrap());
+    // Another entry point, or another source: another pipeline.
+    let b = gpu.kernel("cached", src, "two").unwrap();
+    assert_ne!(a, b);
+    let other = format!("{src}\n// another source");
+    assert_ne!(a, gpu.kernel("cached", &other, "one").unwrap());
+    // Errors name the kernel, and are not cached: they come again.
+    for _ in 0..2 {
+        let e = gpu.kernel("cached", src, "three").expect_err("no such entry point");
+        assert!(e.to_string().contains("cached"), "{e}");
+        let e = gpu.kernel("broken kernel", "fn (", "main").expect_err("invalid WGSL");
+        assert!(e.to_string().contains("broken kernel"), "{e}");
+    }
+    // The device stays usable.
+    assert_eq!(b, gpu.kernel("cached", src, "two").unwrap());
+}
