@@ -194,10 +194,13 @@ struct Report<'a> {
 
 /// The benches' first line: the adapter, and the CPUs this process may run
 /// on (its affinity: `taskset -c 0 marionette bench ...` shows 1), since on
-/// a software adapter they are the GPU.
+/// a software adapter they are the GPU; and llvmpipe's thread count where
+/// it is set (`LP_NUM_THREADS=0`, as `detect --cpus` runs: see
+/// `cli::prepare_env`).
 pub(super) fn adapter_line(r: &AdapterReport) -> String {
     let cpus = marionette_engine::affinity::allowed_cpus().len();
-    format!("adapter: {} ({}, {}); CPUs available to this process: {cpus}", r.name, r.backend, r.device_type)
+    let lp = std::env::var("LP_NUM_THREADS").map(|v| format!("; LP_NUM_THREADS={v}")).unwrap_or_default();
+    format!("adapter: {} ({}, {}); CPUs available to this process: {cpus}{lp}", r.name, r.backend, r.device_type)
 }
 
 pub(super) fn median(v: &mut [f64]) -> f64 {

@@ -66,7 +66,9 @@ pub struct Args {
     adapter: Option<String>,
     /// Split each detection between one device per listed CPU, e.g. 0,1
     /// (`SplitCascade`, same faces): faster on a software adapter where
-    /// work handed between cores is slow. Not with the skin gate.
+    /// work handed between cores is slow; sets LP_NUM_THREADS=0 (llvmpipe's
+    /// compute on each device's own thread) unless it is set. Not with the
+    /// skin gate.
     #[arg(long, value_delimiter = ',')]
     cpus: Option<Vec<usize>>,
     /// One JSON line per image or frame: {"image", "frame", "faces": [[x, y, w, h], ...]}.
@@ -88,6 +90,13 @@ struct Line<'a> {
     image: &'a str,
     frame: u64,
     faces: &'a [cascade::Rect],
+}
+
+impl Args {
+    /// Whether each detection is split between devices (`--cpus`).
+    pub fn splits(&self) -> bool {
+        self.cpus.is_some()
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {

@@ -56,6 +56,30 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Driver settings that must be in the environment before a device is
+/// made, for commands that want them; call it first in `main`, before any
+/// thread exists. `detect --cpus` runs llvmpipe's compute inline on each
+/// device's own thread (`LP_NUM_THREADS=0`, unless the variable is set):
+/// each split worker's device is confined to one core, where llvmpipe's
+/// worker threads only add hand-offs. On 2 cores of this README's machine
+/// the split took 0.87 of its time at 1280x720 (7 pairs of 7) and 0.88 at
+/// 640x480 (6 of 7); one device on one core gained nothing. Other drivers
+/// ignore the variable.
+pub fn prepare_env(cli: &Cli) {
+    let split = matches!(&cli.command, Command::Detect(a) if a.splits());
+    if split && std::env::var_os("LP_NUM_THREADS").is_none() {
+        set_env("LP_NUM_THREADS", "0");
+    }
+}
+
+#[expect(unsafe_code, reason = "std::env::set_var: sound while the process has one thread, which prepare_env's caller ensures")]
+fn set_env(key: &str, value: &str) {
+    // SAFETY: called from `main` before any thread is spawned (the only
+    // caller is prepare_env, whose contract says so), so nothing reads the
+    // environment meanwhile.
+    unsafe { std::env::set_var(key, value) };
+}
+
 pub fn init_logging(verbose: u8) {
     let default = match verbose {
         0 => "warn,wgpu_hal::gles=off",
