@@ -61,10 +61,10 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 /// thread exists. `detect --cpus` runs llvmpipe's compute inline on each
 /// device's own thread (`LP_NUM_THREADS=0`, unless the variable is set):
 /// each split worker's device is confined to one core, where llvmpipe's
-/// worker threads only add hand-offs. On 2 cores of this README's machine
-/// the split took 0.87 of its time at 1280x720 (7 pairs of 7) and 0.88 at
-/// 640x480 (6 of 7); one device on one core gained nothing. Other drivers
-/// ignore the variable.
+/// worker threads only add hand-offs. On the README's 2-core machine, in
+/// 13 alternating pairs, the split took 0.86 of its time at 1280x720
+/// (median; faster in all 13) and 0.95 at 640x480 (faster in 9); one
+/// device on one core gained nothing. Other drivers ignore the variable.
 pub fn prepare_env(cli: &Cli) {
     let split = matches!(&cli.command, Command::Detect(a) if a.splits());
     if split && std::env::var_os("LP_NUM_THREADS").is_none() {
