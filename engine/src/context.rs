@@ -167,9 +167,17 @@ pub struct Gpu {
 
 /// The kernels [`Gpu::kernel`] compiled: by WGSL source, its module and
 /// its pipelines by entry point.
-#[derive(Debug, Default)]
+#[derive(Default)]
 struct KernelCache {
     modules: HashMap<String, (wgpu::ShaderModule, HashMap<String, wgpu::ComputePipeline>)>,
+}
+
+impl std::fmt::Debug for KernelCache {
+    // Counts, not the sources (each is kilobytes of WGSL).
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let pipelines: usize = self.modules.values().map(|(_, p)| p.len()).sum();
+        f.debug_struct("KernelCache").field("modules", &self.modules.len()).field("pipelines", &pipelines).finish()
+    }
 }
 
 impl Gpu {

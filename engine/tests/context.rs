@@ -91,4 +91,7 @@ fn kernels_compile_once_per_source_and_entry() {
     }
     // The device stays usable.
     assert_eq!(b, gpu.kernel("cached", src, "two").unwrap());
+    // The context's Debug counts the cached kernels; it does not print them.
+    let debug = format!("{gpu:?}");
+    assert!(debug.contains("KernelCache") && !debug.contains("@compute"), "{debug}");
 }
