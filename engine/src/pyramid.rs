@@ -528,11 +528,6 @@ impl Pyramid {
             }),
             wgpu::BufferUsages::UNIFORM,
         );
-        let int_params = init(
-            "integral params",
-            bytemuck::bytes_of(&IntParams { n_levels, rows: layout.rows, cols: layout.cols, diags: layout.diags }),
-            wgpu::BufferUsages::UNIFORM,
-        );
         let ii = &target.buffer;
         let views = [(7, &gray_view)];
         // Kernel `entry` of `source` (shaders/`label`.wgsl, compiled once
@@ -570,6 +565,11 @@ impl Pyramid {
             }
             None => {
                 let buffers = [(0, &pyr_params), (3, &table), (4, &taps_buf), (6, &ytaps_buf), (8, ii)];
+                let int_params = init(
+                    "integral params",
+                    bytemuck::bytes_of(&IntParams { n_levels, rows: layout.rows, cols: layout.cols, diags: layout.diags }),
+                    wgpu::BufferUsages::UNIFORM,
+                );
                 let ints = [(0, &int_params), (1, &table), (3, ii)];
                 let im = crate::shaders::source("integral.wgsl")?;
                 let tilted_k = if tilted {

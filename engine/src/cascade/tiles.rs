@@ -67,6 +67,8 @@ use crate::{Gpu, GpuError};
 /// Side of a tile in words (`TILE` in the shader): 128 x 128 words = 64 KiB.
 pub const TILE: u32 = 128;
 pub const TILE_BYTES: u64 = (TILE * TILE * 4) as u64;
+// The pyramid writes strips of its own width constant (StripTarget).
+const _: () = assert!(crate::pyramid::STRIP_TILE == TILE, "the pyramid's strips are the tiles' width");
 const WG: u32 = 64;
 /// `WALK_WG` in the shader: a `tile_walk` workgroup's grid rows.
 const WALK_WG: u32 = 8;
