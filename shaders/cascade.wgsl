@@ -253,7 +253,13 @@ fn mid_sq_times_n_gt1(k: u32, f: i32, n: vec2<u32>) -> bool {
 // puts OpenCV's own double formula here instead, which the CPU twin uses.
 fn rsqrt_rn(n: vec2<u32>) -> f32 {
     let nf = f32(n.y) * 4294967296.0 + f32(n.x);
-    var c = bitcast<u32>(inverseSqrt(nf));
+    return rsqrt_search(bitcast<u32>(inverseSqrt(nf)), n);
+}
+
+// The correctly rounded f32 of 1 / sqrt(n) from a first guess `c` (its
+// bits) at most 8 ulps from it: inverseSqrt's (Vulkan allows 2 ulps).
+fn rsqrt_search(first: u32, n: vec2<u32>) -> f32 {
+    var c = first;
     // Walk up while 1/sqrt(n) lies above c's upper midpoint.
     for (var i = 0; i < 8; i++) {
         let m = (c & 0x7fffffu) | 0x800000u;

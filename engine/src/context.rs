@@ -146,6 +146,11 @@ pub struct GpuOptions {
     /// Leaves `Features::SUBGROUP` off even where the adapter has it, so
     /// that the kernels take their workgroup-memory forms (tests of those).
     pub no_subgroups: bool,
+    /// Leaves `Features::SHADER_F64` off even on a CPU adapter that has it,
+    /// so that the cascade's variance factor takes the exact integer search
+    /// that GPUs run (`rsqrt_rn` in shaders/cascade.wgsl) instead of f64:
+    /// the tests of that path on lavapipe.
+    pub no_f64: bool,
 }
 
 /// The GPU context that every kernel borrows.
@@ -254,7 +259,10 @@ impl Gpu {
         }
         // f64 where a CPU adapter has it: the cascade's variance factor
         // (engine::cascade::gpu::f64_rsqrt_source).
-        if adapter.get_info().device_type == wgpu::DeviceType::Cpu && adapter.features().contains(wgpu::Features::SHADER_F64) {
+        if !options.no_f64
+            && adapter.get_info().device_type == wgpu::DeviceType::Cpu
+            && adapter.features().contains(wgpu::Features::SHADER_F64)
+        {
             features |= wgpu::Features::SHADER_F64;
         }
         // Subgroups where a CPU adapter has them: the cascade's cooperative

@@ -289,6 +289,34 @@ fn without_subgroups_the_tiled_path_equals_the_cpu_twin() {
     assert_eq!(gpu_raw, cpu_raw);
 }
 
+/// Without f64 (`GpuOptions::no_f64`) the variance factor comes from the
+/// shader's exact integer search, as on every GPU (lavapipe otherwise
+/// takes OpenCV's double formula): the raw candidates are still the CPU
+/// twin's, on both places the passes read the integral images from.
+#[test]
+fn the_integer_variance_factor_that_gpus_run_equals_the_cpu_twin() {
+    let Some(dir) = shared_dir() else { return };
+    if test_gpu().is_none() {
+        return;
+    }
+    let gpu = marionette_engine::Gpu::with_options(&marionette_engine::GpuOptions { no_f64: true, ..Default::default() }).unwrap();
+    assert!(!gpu.device().features().contains(wgpu::Features::SHADER_F64));
+    for name in ["haarcascade_frontalface_default.xml", "haarcascade_frontalface_alt2.xml"] {
+        let Some(path) = cascade_path(name) else { return };
+        let c = Cascade::from_file(&path).unwrap();
+        for space in [IntegralSpace::Storage, IntegralSpace::Tiles] {
+            let mut gc = GpuCascade::with_space(&gpu, &c, space).unwrap();
+            for img in ["images/grace_hopper.png", "images/feat_multi_face.png"] {
+                let rgb = image::open(dir.join("faces").join(img)).unwrap().to_rgb8();
+                let (gpu_raw, cpu_raw) = gpu_and_twin(&gpu, &mut gc, &c, &rgb, &params());
+                eprintln!("no f64, {name} ({space:?}) {img}: gpu {} cpu {}", gpu_raw.len(), cpu_raw.len());
+                assert!(!cpu_raw.is_empty(), "{name} {img}: candidates on a face photo");
+                assert_eq!(gpu_raw, cpu_raw, "no f64, {name} ({space:?}) {img}");
+            }
+        }
+    }
+}
+
 /// A 1920x1080 frame: its integral pyramid (about 91 MiB) needs more than
 /// the limits' floor, which the device raises where the adapter allows;
 /// the GPU gives the CPU twin's raw candidates there too.

@@ -397,13 +397,20 @@ pub fn detect(c: &Cascade, gray: &[u8], width: u32, height: u32, params: &Detect
 /// approximation (`cascade.wgsl`'s `rsqrt_rn`). Equal to [`rsqrt_f32`]
 /// except where OpenCV's double rounding would differ (never seen).
 pub fn rsqrt_rn(n: u64) -> f32 {
+    rsqrt_search((1.0 / (n as f32).sqrt()).to_bits(), n)
+}
+
+/// `rsqrt_rn` from a first guess (the bits of a float at most 8 ulps from
+/// 1/sqrt(n), n > 0), as the shader's `rsqrt_search` walks from its
+/// `inverseSqrt`.
+pub fn rsqrt_search(first: u32, n: u64) -> f32 {
     // m^2 * n > 1 for the midpoint m = k * 2^f (k odd).
     let gt1 = |k: u64, f: i32| -> bool {
         let p = u128::from(k * k) * u128::from(n);
         let bl = 128 - p.leading_zeros() as i32;
         bl > -2 * f
     };
-    let mut c = (1.0 / (n as f32).sqrt()).to_bits();
+    let mut c = first;
     for _ in 0..8 {
         let m = u64::from((c & 0x7f_ffff) | 0x80_0000);
         let e = ((c >> 23) & 0xff) as i32 - 150;
