@@ -364,10 +364,8 @@ pub struct Pyramid {
     levels: Vec<Level>,
     layout: Layout,
     tilted: bool,
-    /// The gray frame as an Rgba32Uint texture, 16 pixels a texel,
-    /// [`GRAY_TEXELS_PER_ROW`] texels a row.
-    gray: wgpu::Texture,
-    gray_view: wgpu::TextureView,
+    /// The gray frame (its own, or shared with other pyramids).
+    gray: GrayFrame,
     target: IntegralTarget,
     /// `to_gray` (its bind group is made per frame).
     gray_pipeline: wgpu::ComputePipeline,
@@ -381,30 +379,68 @@ pub const GRAY_ROW_LOG2: u32 = 11;
 /// Texels in a row of the gray texture.
 pub const GRAY_TEXELS_PER_ROW: u32 = 1 << GRAY_ROW_LOG2;
 
-/// The gray frame's Rgba32Uint texture: `to_gray` writes it as a storage
-/// texture, `resize_rows_*` sample it (a chunk reads the texel after its
-/// first sample's, so one texel past the last pixel's is allocated).
-fn gray_texture(gpu: &Gpu, width: u32, height: u32) -> Result<(wgpu::Texture, wgpu::TextureView), GpuError> {
-    let texels = (u64::from(width) * u64::from(height)).div_ceil(16) + 1;
-    let rows = texels.div_ceil(u64::from(GRAY_TEXELS_PER_ROW));
-    let max = gpu.device().limits().max_texture_dimension_2d;
-    if rows > u64::from(max) {
-        return Err(input(format!(
-            "a {width}x{height} gray frame needs a texture of {rows} rows of {GRAY_TEXELS_PER_ROW} texels; the adapter allows {max}"
-        )));
+/// The gray frame that a pyramid's kernels start from: an `Rgba32Uint`
+/// texture of 16 pixels a texel, [`GRAY_TEXELS_PER_ROW`] texels a row,
+/// that `to_gray` writes as a storage texture and `resize_*` sample (a
+/// chunk reads the texel after its first sample's, so one texel past the
+/// last pixel's is allocated). Pyramids of one frame size can share one
+/// ([`Pyramid::with_target_and_gray`], a handle to the same texture), so
+/// that a frame searched at several runs of levels is turned gray once
+/// ([`Pyramid::encode_from_gray`]).
+#[derive(Debug, Clone)]
+pub struct GrayFrame {
+    texture: wgpu::Texture,
+    view: wgpu::TextureView,
+    width: u32,
+    height: u32,
+}
+
+impl GrayFrame {
+    /// The gray frame of `width` x `height` frames. Errors: a frame whose
+    /// texture would pass the adapter's largest 2-D texture.
+    pub fn new(gpu: &Gpu, width: u32, height: u32) -> Result<Self, GpuError> {
+        let texels = (u64::from(width) * u64::from(height)).div_ceil(16) + 1;
+        let rows = texels.div_ceil(u64::from(GRAY_TEXELS_PER_ROW));
+        let max = gpu.device().limits().max_texture_dimension_2d;
+        if rows > u64::from(max) {
+            return Err(input(format!(
+                "a {width}x{height} gray frame needs a texture of {rows} rows of {GRAY_TEXELS_PER_ROW} texels; the adapter allows {max}"
+            )));
+        }
+        let texture = gpu.device().create_texture(&wgpu::TextureDescriptor {
+            label: Some("pyramid gray"),
+            size: wgpu::Extent3d { width: GRAY_TEXELS_PER_ROW, height: rows as u32, depth_or_array_layers: 1 },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::Rgba32Uint,
+            usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
+            view_formats: &[],
+        });
+        let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
+        Ok(Self { texture, view, width, height })
     }
-    let texture = gpu.device().create_texture(&wgpu::TextureDescriptor {
-        label: Some("pyramid gray"),
-        size: wgpu::Extent3d { width: GRAY_TEXELS_PER_ROW, height: rows as u32, depth_or_array_layers: 1 },
-        mip_level_count: 1,
-        sample_count: 1,
-        dimension: wgpu::TextureDimension::D2,
-        format: wgpu::TextureFormat::Rgba32Uint,
-        usage: wgpu::TextureUsages::STORAGE_BINDING | wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_SRC,
-        view_formats: &[],
-    });
-    let view = texture.create_view(&wgpu::TextureViewDescriptor::default());
-    Ok((texture, view))
+
+    /// The frame width it is made for.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// The frame height it is made for.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+}
+
+/// A frame a pyramid can take: not empty, sides under 65536.
+fn check_frame(width: u32, height: u32) -> Result<(), GpuError> {
+    if width == 0 || height == 0 {
+        return Err(input(format!("empty frame {width}x{height}")));
+    }
+    if width > 0xffff || height > 0xffff {
+        return Err(input(format!("frame {width}x{height}: sides over 65535")));
+    }
+    Ok(())
 }
 
 fn storage(gpu: &Gpu, label: &str, words: u64) -> Result<wgpu::Buffer, GpuError> {
@@ -460,12 +496,21 @@ impl Pyramid {
         target: IntegralTarget,
         tilted: bool,
     ) -> Result<Self, GpuError> {
-        if width == 0 || height == 0 {
-            return Err(input(format!("empty frame {width}x{height}")));
-        }
-        if width > 0xffff || height > 0xffff {
-            return Err(input(format!("frame {width}x{height}: sides over 65535")));
-        }
+        check_frame(width, height)?;
+        Self::with_target_and_gray(gpu, levels, target, tilted, GrayFrame::new(gpu, width, height)?)
+    }
+
+    /// [`Pyramid::with_target`] for the frames of `gray` (its size), turned
+    /// gray into `gray`, which other pyramids may share.
+    pub fn with_target_and_gray(
+        gpu: &Gpu,
+        levels: &[Level],
+        target: IntegralTarget,
+        tilted: bool,
+        gray: GrayFrame,
+    ) -> Result<Self, GpuError> {
+        let (width, height) = (gray.width, gray.height);
+        check_frame(width, height)?;
         let layout = layout(width, height, levels, &target.offsets)?;
         if let Some(st) = &target.strips {
             if tilted {
@@ -493,7 +538,6 @@ impl Pyramid {
         let src = if uniform_taps { uniform_taps_source(src)? } else { src.to_owned() };
         let src = if target.strips.is_some() && gpu.subgroup_size() == Some(STRIP_WG) { subgroup_scan_source(&src)? } else { src };
         let gray_pipeline = gpu.kernel("pyramid", &src, "to_gray")?;
-        let (gray, gray_view) = gray_texture(gpu, width, height)?;
         let dev = gpu.device();
         let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
             dev.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some(label), contents, usage })
@@ -529,7 +573,7 @@ impl Pyramid {
             wgpu::BufferUsages::UNIFORM,
         );
         let ii = &target.buffer;
-        let views = [(7, &gray_view)];
+        let views = [(7, &gray.view)];
         // Kernel `entry` of `source` (shaders/`label`.wgsl, compiled once
         // per device) and its bind group of `buffers` (and the gray view,
         // for the resize kernels).
@@ -594,7 +638,6 @@ impl Pyramid {
             layout,
             tilted,
             gray,
-            gray_view,
             target,
             gray_pipeline,
             resize,
@@ -606,11 +649,23 @@ impl Pyramid {
     /// `encoder` (one compute pass). Nothing is submitted or read back.
     pub fn encode(&self, gpu: &Gpu, encoder: &mut wgpu::CommandEncoder, frame: &GpuFrame) -> Result<(), GpuError> {
         let gray_bg = self.gray_bind_group(gpu, frame)?;
+        self.record(encoder, Some(&gray_bg));
+        Ok(())
+    }
+
+    /// [`Pyramid::encode`] without the gray step: resize and integrals from
+    /// the gray frame as it is, for a pyramid sharing it with one that
+    /// turned the frame gray before, in this submission or an earlier one
+    /// ([`Pyramid::with_target_and_gray`]).
+    pub fn encode_from_gray(&self, encoder: &mut wgpu::CommandEncoder) {
+        self.record(encoder, None);
+    }
+
+    fn record(&self, encoder: &mut wgpu::CommandEncoder, gray_bg: Option<&wgpu::BindGroup>) {
         let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor { label: Some("pyramid"), timestamp_writes: None });
-        for step in self.steps(&gray_bg) {
+        for step in self.steps(gray_bg) {
             step.record(&mut pass);
         }
-        Ok(())
     }
 
     /// Runs each kernel of [`Pyramid::encode`] in a submission of its own
@@ -620,7 +675,7 @@ impl Pyramid {
         let gray_bg = self.gray_bind_group(gpu, frame)?;
         gpu.wait()?;
         let mut out = Vec::new();
-        for step in self.steps(&gray_bg) {
+        for step in self.steps(Some(&gray_bg)) {
             let t = std::time::Instant::now();
             let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(step.name) });
             {
@@ -645,19 +700,23 @@ impl Pyramid {
             )));
         }
         gpu.scoped(|| {
-            let views = [(1, frame.view()), (2, &self.gray_view)];
+            let views = [(1, frame.view()), (2, &self.gray.view)];
             bind(gpu, "pyramid gray", &self.gray_pipeline, &[(0, &self.pyr_params)], &views)
         })
     }
 
-    /// The dispatches of one frame, in order.
-    fn steps<'a>(&'a self, gray_bg: &'a wgpu::BindGroup) -> Vec<Step<'a>> {
-        let mut out = vec![Step {
-            name: "gray",
-            pipeline: &self.gray_pipeline,
-            bind_group: gray_bg,
-            dims: dispatch_dims((self.width * self.height).div_ceil(16), 256),
-        }];
+    /// The dispatches of one frame, in order (the gray step where its bind
+    /// group is given).
+    fn steps<'a>(&'a self, gray_bg: Option<&'a wgpu::BindGroup>) -> Vec<Step<'a>> {
+        let mut out: Vec<Step<'a>> = gray_bg
+            .map(|bind_group| Step {
+                name: "gray",
+                pipeline: &self.gray_pipeline,
+                bind_group,
+                dims: dispatch_dims((self.width * self.height).div_ceil(16), 256),
+            })
+            .into_iter()
+            .collect();
         if self.levels.is_empty() {
             return out;
         }
@@ -746,13 +805,13 @@ impl Pyramid {
     /// Reads the gray frame back (tests, debugging).
     pub fn read_gray(&self, gpu: &Gpu) -> Result<Vec<u8>, GpuError> {
         let n = (self.width * self.height) as usize;
-        let size = self.gray.size();
+        let size = self.gray.texture.size();
         let row_bytes = GRAY_TEXELS_PER_ROW * 16;
         let buffer = storage(gpu, "pyramid gray readback", u64::from(size.height) * u64::from(GRAY_TEXELS_PER_ROW) * 4)?;
         gpu.scoped(|| {
             let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("read gray") });
             enc.copy_texture_to_buffer(
-                self.gray.as_image_copy(),
+                self.gray.texture.as_image_copy(),
                 wgpu::TexelCopyBufferInfo {
                     buffer: &buffer,
                     layout: wgpu::TexelCopyBufferLayout { offset: 0, bytes_per_row: Some(row_bytes), rows_per_image: None },

@@ -3,7 +3,7 @@
 //! split and its errors.
 
 use marionette_engine::affinity::{allowed_cpus, pin_current_thread};
-use marionette_engine::cascade::split::{SplitCascade, split_levels};
+use marionette_engine::cascade::split::{SplitCascade, chunk_levels};
 use marionette_engine::cascade::{Cascade, DetectParams, gpu::GpuCascade, scale_levels};
 use marionette_engine::testing::{shared_dir, test_gpu};
 
@@ -17,7 +17,10 @@ fn params() -> DetectParams {
 
 /// Two workers on the first two CPUs this process may use (one CPU twice
 /// where it has one), and three, so that a core carries two workers; three
-/// frames of each photo, so that the later ones split by learnt costs.
+/// frames of each photo (each worker takes several chunks a frame, which
+/// share its upload and gray frame), and then frames of one size whose
+/// pixels change every frame, so that a worker that kept the frame before's
+/// upload or gray frame would miss or invent candidates.
 #[test]
 fn split_detection_finds_the_candidates_of_one_device() {
     let (Some(gpu), Some(c), Some(shared)) = (test_gpu(), cascade(), shared_dir()) else { return };
@@ -38,9 +41,8 @@ fn split_detection_finds_the_candidates_of_one_device() {
         assert!(!want.is_empty(), "{name}: no candidates at all");
         total += want.len();
         for s in &mut splits {
-            // The first frame of a size splits by windows, the next ones by
-            // the costs learnt. A device's own order depends on its atomic
-            // appends: compare sets.
+            // A device's own order depends on its atomic appends: compare
+            // sets.
             for frame in 0..3 {
                 let mut got = s.detect_raw_rgb(img.as_raw(), w, h, &params()).unwrap();
                 got.sort_unstable();
@@ -48,30 +50,51 @@ fn split_detection_finds_the_candidates_of_one_device() {
             }
         }
     }
+    // One size, new pixels every frame: a photo, it mirrored, it again.
+    let img = image::open(shared.join("faces/images/feat_multi_face.png")).unwrap().to_rgb8();
+    let flipped = image::imageops::flip_horizontal(&img);
+    let (w, h) = img.dimensions();
+    let mut want = Vec::new();
+    for frame in [&img, &flipped] {
+        let mut v = one.detect_raw_rgb(gpu, frame.as_raw(), w, h, &params()).unwrap();
+        v.sort_unstable();
+        want.push(v);
+    }
+    assert_ne!(want[0], want[1], "a mirrored photo gives other candidates");
+    for s in &mut splits {
+        for (k, frame) in [&img, &flipped, &img, &flipped].into_iter().enumerate() {
+            let mut got = s.detect_raw_rgb(frame.as_raw(), w, h, &params()).unwrap();
+            got.sort_unstable();
+            assert_eq!(got, want[k % 2], "frame {k} of changing pixels: split over CPUs {:?}", s.cpus());
+        }
+    }
     eprintln!("{total} candidates, identical split and whole");
 }
 
 #[test]
-fn levels_split_into_contiguous_runs_of_about_the_same_windows() {
+fn levels_are_chunked_in_order_largest_windows_first() {
     let Some(c) = cascade() else { return };
-    let levels = scale_levels(&c, 640, 480, &params()).unwrap();
-    let windows = |ls: &[marionette_engine::cascade::ScaleLevel]| -> u64 {
-        ls.iter().map(|l| u64::from(l.grid().0) * u64::from(l.grid().1)).sum()
-    };
-    let total = windows(&levels);
-    for parts in 1..=4 {
-        let runs = split_levels(&levels, parts);
-        assert_eq!(runs.len(), parts);
-        // In order and complete.
-        assert_eq!(runs.concat(), levels, "{parts} parts");
-        for r in &runs {
-            let share = windows(r) as f64 / total as f64;
-            // Levels are whole: a run is within one level's windows of its share.
-            let biggest = windows(&levels[..1]) as f64 / total as f64;
-            assert!((share - 1.0 / parts as f64).abs() <= biggest, "{parts} parts: a run of {share:.3}");
+    for (w, h) in [(640, 480), (1280, 720), (100, 80)] {
+        let levels = scale_levels(&c, w, h, &params()).unwrap();
+        let windows = |ls: &[marionette_engine::cascade::ScaleLevel]| -> u64 {
+            ls.iter().map(|l| u64::from(l.grid().0) * u64::from(l.grid().1)).sum()
+        };
+        for workers in 1..=4 {
+            let chunks = chunk_levels(&levels, workers);
+            // In order, complete, none empty, at most 4 a worker and one.
+            assert_eq!(chunks.concat(), levels, "{w}x{h}, {workers} workers");
+            assert!(chunks.iter().all(|c| !c.is_empty()));
+            assert!(chunks.len() <= 4 * workers + 1);
+            // The last chunks are the small ones: the last has at most the
+            // windows of the first.
+            let (first, last) = (windows(chunks[0]), windows(chunks[chunks.len() - 1]));
+            assert!(last <= first, "{w}x{h}, {workers} workers: first {first}, last {last}");
+            if levels.len() >= 20 {
+                assert!(chunks.len() >= 2 * workers, "{w}x{h}, {workers} workers: {} chunks", chunks.len());
+            }
         }
     }
-    assert_eq!(split_levels(&[], 3).iter().map(|r| r.len()).sum::<usize>(), 0);
+    assert!(chunk_levels(&[], 2).is_empty());
 }
 
 #[test]

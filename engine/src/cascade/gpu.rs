@@ -18,7 +18,7 @@ use wgpu::util::DeviceExt;
 
 use super::cpu::LayerImages;
 use super::{Cascade, CascadeError, DetectParams, FeatureKind, Rect, ScaleLevel, SkinGate, scale_levels, to_fixed};
-use crate::pyramid::{IntegralTarget, Pyramid, TableOffsets};
+use crate::pyramid::{GrayFrame, IntegralTarget, Pyramid, TableOffsets};
 use super::tiles::{
     CoopReduce, IntegralSpace, TILE_BYTES, TileGate, TiledInputs, TiledPipes, TiledPlan, TiledSource, phase_budget, tile_layout, tile_phases, tiled_source, tiles_fit,
 };
@@ -429,12 +429,20 @@ pub struct GpuCascade {
     /// the plan).
     pyramid: Option<Pyramid>,
     /// The plans (and pyramids) of the last other sets of levels, most
-    /// recent first, at most [`SPARE_PLANS`]: a split detection's runs of
-    /// levels move between frames, and a plan costs about 35 ms to make
-    /// (640x480, lavapipe).
+    /// recent first, at most `spare_plans` ([`SPARE_PLANS`] unless set): a
+    /// split detection's workers search several runs of levels a frame,
+    /// and a plan costs about 35 ms to make (640x480, lavapipe).
     spare: Vec<(Plan, Option<Pyramid>)>,
+    spare_plans: usize,
     /// The RGB frame of [`GpuCascade::detect_raw_rgb`] (rebuilt on a size change).
     frame: Option<GpuFrame>,
+    /// The gray frame that every pyramid of this cascade shares (remade,
+    /// and the pyramids with it, on a change of frame size).
+    gray: Option<GrayFrame>,
+    /// The caller's number of the frame whose upload and gray frame are
+    /// current, after a [`GpuCascade::detect_raw_rgb_levels_of_frame`];
+    /// any other use of the pyramid clears it.
+    frame_seq: Option<u64>,
     /// The fast mode's skin gate, when set ([`GpuCascade::set_skin_gate`]).
     gate: Option<Gate>,
     space: IntegralSpace,
@@ -568,8 +576,11 @@ impl GpuCascade {
             groups,
             plan: None,
             spare: Vec::new(),
+            spare_plans: SPARE_PLANS,
             pyramid: None,
             frame: None,
+            gray: None,
+            frame_seq: None,
             gate: None,
             space,
             tiled,
@@ -620,6 +631,15 @@ impl GpuCascade {
         self.compile_ms
     }
 
+    /// Keeps the plans (buffers and bind groups, and their pyramids) of up
+    /// to `n` other runs of levels besides the one in use
+    /// ([`SPARE_PLANS`] by default): a caller that searches `n + 1` runs in
+    /// turn, as a split worker does, then makes none again.
+    pub fn set_spare_plans(&mut self, n: usize) {
+        self.spare_plans = n;
+        self.spare.truncate(n);
+    }
+
     fn plan(&mut self, gpu: &Gpu, levels: &[ScaleLevel]) -> Result<&Plan, CascadeError> {
         self.ensure_plan(gpu, levels)?;
         self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() }.into())
@@ -644,7 +664,7 @@ impl GpuCascade {
             self.pyramid = pyramid;
             return Ok(());
         }
-        self.spare.truncate(SPARE_PLANS);
+        self.spare.truncate(self.spare_plans);
         self.pyramid = None;
         let dev = gpu.device();
         if levels.len() > 255 || levels.iter().any(|l| l.width > MAX_SIDE || l.height > MAX_SIDE) {
@@ -850,7 +870,7 @@ impl GpuCascade {
         if levels.is_empty() {
             return Ok(Vec::new());
         }
-        let enc = self.encode_pyramid(gpu, frame, &levels)?;
+        let enc = self.encode_pyramid(gpu, frame, &levels, true)?;
         self.evaluate_pyramid(gpu, &levels, enc)
     }
 
@@ -882,6 +902,36 @@ impl GpuCascade {
         height: u32,
         levels: &[ScaleLevel],
     ) -> Result<Vec<Rect>, CascadeError> {
+        self.detect_levels(gpu, None, rgb, width, height, levels)
+    }
+
+    /// [`GpuCascade::detect_raw_rgb_levels`] of frame number `seq` of the
+    /// caller: where this cascade's last call was one of these with the
+    /// same `seq` (the same frame at other levels), it keeps that call's
+    /// upload and gray frame, so that a frame searched in several runs of
+    /// levels (the split's chunks) is uploaded and turned gray once. The
+    /// caller promises that one `seq` means the same pixels.
+    pub(super) fn detect_raw_rgb_levels_of_frame(
+        &mut self,
+        gpu: &Gpu,
+        seq: u64,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        levels: &[ScaleLevel],
+    ) -> Result<Vec<Rect>, CascadeError> {
+        self.detect_levels(gpu, Some(seq), rgb, width, height, levels)
+    }
+
+    fn detect_levels(
+        &mut self,
+        gpu: &Gpu,
+        seq: Option<u64>,
+        rgb: &[u8],
+        width: u32,
+        height: u32,
+        levels: &[ScaleLevel],
+    ) -> Result<Vec<Rect>, CascadeError> {
         super::cpu::check_rgb(rgb, width, height)?;
         if let Some(l) = levels.iter().find(|l| (l.image_width, l.image_height) != (width, height)) {
             return Err(CascadeError::Params(format!(
@@ -892,19 +942,39 @@ impl GpuCascade {
         if levels.is_empty() {
             return Ok(Vec::new());
         }
+        let sized = |w: u32, h: u32| (w, h) == (width, height);
+        // The frame and the shared gray frame hold frame `seq` still.
+        let reuse = seq.is_some()
+            && self.frame_seq == seq
+            && self.frame.as_ref().is_some_and(|f| sized(f.width(), f.height()))
+            && self.gray.as_ref().is_some_and(|g| sized(g.width(), g.height()));
+        // Until this call ends well, no frame is current.
+        self.frame_seq = None;
         let frame = match self.frame.take() {
-            Some(f) if f.width() == width && f.height() == height => f,
+            Some(f) if sized(f.width(), f.height()) => f,
             _ => GpuFrame::new(gpu, width, height)?,
         };
-        frame.upload(gpu, rgb)?;
-        let out = self.encode_pyramid(gpu, &frame, levels).and_then(|enc| self.evaluate_pyramid(gpu, levels, enc));
+        if !reuse {
+            frame.upload(gpu, rgb)?;
+        }
+        let out = self.encode_pyramid(gpu, &frame, levels, !reuse).and_then(|enc| self.evaluate_pyramid(gpu, levels, enc));
         self.frame = Some(frame);
+        if out.is_ok() {
+            self.frame_seq = seq;
+        }
         out
     }
 
     /// Builds (or reuses) the pyramid for `levels` and records it for `frame`
-    /// into a fresh encoder.
-    fn encode_pyramid(&mut self, gpu: &Gpu, frame: &GpuFrame, levels: &[ScaleLevel]) -> Result<wgpu::CommandEncoder, CascadeError> {
+    /// into a fresh encoder; `gray`: with the gray step (else from the
+    /// shared gray frame as it is, which must hold `frame`'s).
+    fn encode_pyramid(
+        &mut self,
+        gpu: &Gpu,
+        frame: &GpuFrame,
+        levels: &[ScaleLevel],
+        gray: bool,
+    ) -> Result<wgpu::CommandEncoder, CascadeError> {
         self.ensure_pyramid(gpu, frame, levels)?;
         let pyr = self.pyramid.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no pyramid".into() })?;
         let mut enc = gpu.device().create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("detect") });
@@ -914,11 +984,28 @@ impl GpuCascade {
             skin.record(&mut pass, &binding);
             skin.record_integral(&mut pass, &binding);
         }
-        pyr.encode(gpu, &mut enc, frame)?;
+        if gray {
+            pyr.encode(gpu, &mut enc, frame)?;
+        } else {
+            pyr.encode_from_gray(&mut enc);
+        }
         Ok(enc)
     }
 
+    /// The pyramid of `levels` for `frame`'s size, on the shared gray frame.
+    /// Clears [`Self::frame_seq`]: whoever uses the pyramid next may turn
+    /// another frame gray.
     fn ensure_pyramid(&mut self, gpu: &Gpu, frame: &GpuFrame, levels: &[ScaleLevel]) -> Result<(), CascadeError> {
+        self.frame_seq = None;
+        let (w, h) = (frame.width(), frame.height());
+        if self.gray.as_ref().is_none_or(|g| (g.width(), g.height()) != (w, h)) {
+            // Every pyramid shares the gray frame: those of the old size go.
+            self.pyramid = None;
+            for (_, p) in &mut self.spare {
+                *p = None;
+            }
+            self.gray = Some(GrayFrame::new(gpu, w, h)?);
+        }
         self.ensure_plan(gpu, levels)?;
         let plan = self.plan.as_ref().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no plan".into() })?;
         let fits = |p: &Pyramid| p.width() == frame.width() && p.height() == frame.height();
@@ -932,7 +1019,8 @@ impl GpuCascade {
                 strips: plan.tiled.as_ref().and_then(|tp| tp.strip_target()).cloned(),
             };
             let pl: Vec<_> = levels.iter().map(pyramid_level).collect();
-            self.pyramid = Some(Pyramid::with_target(gpu, frame.width(), frame.height(), &pl, target, self.cascade.has_tilted)?);
+            let gray = self.gray.clone().ok_or_else(|| GpuError::Input { kernel: "cascade", reason: "no gray frame".into() })?;
+            self.pyramid = Some(Pyramid::with_target_and_gray(gpu, &pl, target, self.cascade.has_tilted, gray)?);
         }
         Ok(())
     }

@@ -9,14 +9,20 @@
 //! makes about a thousand small dispatches (a tiled pass per tile), so on
 //! the 2-core machine of the README it ran faster on one core than on two.
 //! [`SplitCascade`] keeps both: one worker thread per core, pinned there
-//! before it creates its own device (whose driver threads inherit the pin),
-//! each searching a contiguous run of the pyramid's levels: at first about
-//! the same number of windows each ([`split_levels`]), then runs of about
-//! the same cost as the workers' times of the frame before say. The
-//! candidates are those of one [`GpuCascade`] (the same set, tested on the
-//! shared photos; a device's own order already depends on its atomic
-//! appends).
+//! before it creates its own device (whose driver threads inherit the pin).
+//! A frame's levels are cut into contiguous chunks of decreasing size
+//! ([`chunk_levels`]: about four a worker, the largest windows' first),
+//! and each worker takes the next chunk as soon as it finishes one, so
+//! that the workers finish within about a small chunk of each other
+//! whatever slows one core down during the frame (on a shared machine a
+//! core's speed changes from frame to frame, which no split fixed before
+//! the frame can follow). A worker uploads the frame and turns it gray
+//! once a frame, for all its chunks
+//! ([`GpuCascade::detect_raw_rgb_levels_of_frame`]), and keeps a plan for
+//! every chunk. The candidates are those of one [`GpuCascade`] (the same
+//! set, tested on the shared photos), chunk after chunk.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::sync::mpsc;
 use std::thread::JoinHandle;
@@ -31,78 +37,67 @@ fn windows(l: &ScaleLevel) -> u64 {
     u64::from(cols) * u64::from(rows)
 }
 
-/// `levels` cut into `parts` contiguous runs (some may be empty) of about
-/// the same number of windows each, in order.
-pub fn split_levels(levels: &[ScaleLevel], parts: usize) -> Vec<&[ScaleLevel]> {
-    let costs: Vec<f64> = levels.iter().map(|l| windows(l) as f64).collect();
-    split_by_cost(&costs, parts).into_iter().map(|r| &levels[r]).collect()
+/// Chunks a frame's levels are cut into for `workers` workers.
+fn chunk_count(workers: usize) -> usize {
+    4 * workers.max(1) + 1
 }
 
-/// Index ranges cutting `costs` into `parts` contiguous runs of about the
-/// same total each: a level goes to the run its cost's midpoint falls in.
-fn split_by_cost(costs: &[f64], parts: usize) -> Vec<std::ops::Range<usize>> {
-    let parts = parts.max(1);
+/// `levels` cut into contiguous chunks, in order, for `workers` workers
+/// that take them one after the other: [`chunk_count`] chunks at most,
+/// whose shares of the windows fall off linearly (n, n - 1, ..., 1 parts
+/// of n (n + 1) / 2), so that the last chunks taken are small. A level goes
+/// to the chunk its windows' midpoint falls in; chunks left empty by a
+/// large level are dropped.
+pub fn chunk_levels(levels: &[ScaleLevel], workers: usize) -> Vec<&[ScaleLevel]> {
+    let costs: Vec<f64> = levels.iter().map(|l| windows(l) as f64).collect();
+    let n = chunk_count(workers);
+    let whole = (n * (n + 1) / 2) as f64;
+    let mut marks = Vec::with_capacity(n);
+    let mut parts = 0.0;
+    for k in 0..n {
+        parts += (n - k) as f64;
+        marks.push(parts / whole);
+    }
+    cut_at(&costs, &marks).into_iter().filter(|r| !r.is_empty()).map(|r| &levels[r]).collect()
+}
+
+/// Index ranges cutting `costs` into contiguous runs that end where the
+/// running total reaches each of `marks` (fractions of the total, rising to
+/// 1): a level goes to the run its cost's midpoint falls in.
+fn cut_at(costs: &[f64], marks: &[f64]) -> Vec<std::ops::Range<usize>> {
     let total: f64 = costs.iter().sum();
-    let mut out = Vec::with_capacity(parts);
+    let mut out = Vec::with_capacity(marks.len());
     let (mut start, mut seen) = (0, 0.0);
-    for k in 1..parts {
-        let goal = total * k as f64 / parts as f64;
+    for (k, &m) in marks.iter().enumerate() {
         let mut end = start;
-        while end < costs.len() && seen + costs[end] / 2.0 < goal {
-            seen += costs[end];
-            end += 1;
+        if k + 1 == marks.len() {
+            end = costs.len();
+        } else {
+            while end < costs.len() && seen + costs[end] / 2.0 < total * m {
+                seen += costs[end];
+                end += 1;
+            }
         }
         out.push(start..end);
         start = end;
     }
-    out.push(start..costs.len());
     out
 }
 
-/// What a level's windows cost, learnt from the workers' times: a run's
-/// milliseconds spread over its levels by their windows. Kept for one set
-/// of levels (a frame size and parameters); a new set starts from windows
-/// alone.
-#[derive(Debug, Default)]
-struct Costs {
-    levels: Vec<ScaleLevel>,
-    /// Milliseconds a window, per level; `None` until a run measured it.
-    per_window: Vec<Option<f64>>,
-}
-
-impl Costs {
-    /// The estimated cost of each level (unmeasured levels at the mean
-    /// rate of the measured ones, or at 1 a window before any).
-    fn estimate(&mut self, levels: &[ScaleLevel]) -> Vec<f64> {
-        if self.levels != levels {
-            self.levels = levels.to_vec();
-            self.per_window = vec![None; levels.len()];
-        }
-        let known: Vec<f64> = self.per_window.iter().flatten().copied().collect();
-        let mean = if known.is_empty() { 1.0 } else { known.iter().sum::<f64>() / known.len() as f64 };
-        levels.iter().zip(&self.per_window).map(|(l, r)| windows(l) as f64 * r.unwrap_or(mean)).collect()
-    }
-
-    /// A run of levels took `ms`.
-    fn learn(&mut self, run: std::ops::Range<usize>, ms: f64) {
-        let w: u64 = self.levels[run.clone()].iter().map(windows).sum();
-        if w > 0 && ms.is_finite() {
-            for r in &mut self.per_window[run] {
-                *r = Some(ms / w as f64);
-            }
-        }
-    }
-}
-
+/// One frame for a worker: its chunks, of which it takes the next one
+/// (`next`, shared by every worker of the frame) until none is left.
 struct Job {
+    /// The caller's frame number ([`GpuCascade::detect_raw_rgb_levels_of_frame`]).
+    seq: u64,
     rgb: Arc<[u8]>,
     width: u32,
     height: u32,
-    levels: Vec<ScaleLevel>,
+    chunks: Arc<Vec<Vec<ScaleLevel>>>,
+    next: Arc<AtomicUsize>,
 }
 
-/// The run's candidates and its milliseconds.
-type Reply = Result<(Vec<Rect>, f64), CascadeError>;
+/// The candidates of each chunk the worker took, and its milliseconds.
+type Reply = Result<(Vec<(usize, Vec<Rect>)>, f64), CascadeError>;
 
 struct Worker {
     cpu: usize,
@@ -124,7 +119,8 @@ pub struct SplitCascade {
     cascade: Cascade,
     workers: Vec<Worker>,
     adapter: String,
-    costs: Costs,
+    /// Frames detected so far (each frame's number for the workers).
+    frames: u64,
 }
 
 impl SplitCascade {
@@ -139,6 +135,7 @@ impl SplitCascade {
         }
         let mut workers = Vec::with_capacity(cpus.len());
         let mut adapter = String::new();
+        let workers_n = cpus.len();
         for &cpu in cpus {
             let (job_tx, job_rx) = mpsc::channel::<Job>();
             let (reply_tx, reply_rx) = mpsc::channel::<Reply>();
@@ -150,7 +147,9 @@ impl SplitCascade {
                     let setup = || -> Result<(Gpu, GpuCascade), CascadeError> {
                         crate::affinity::pin_current_thread(cpu)?;
                         let gpu = Gpu::with_options(&options)?;
-                        let gc = GpuCascade::new(&gpu, &cascade)?;
+                        let mut gc = GpuCascade::new(&gpu, &cascade)?;
+                        // A plan for every chunk a worker may take.
+                        gc.set_spare_plans(chunk_count(workers_n));
                         Ok((gpu, gc))
                     };
                     let (gpu, mut gc) = match setup() {
@@ -165,9 +164,18 @@ impl SplitCascade {
                     };
                     for job in job_rx {
                         let t = std::time::Instant::now();
-                        let out = gc
-                            .detect_raw_rgb_levels(&gpu, &job.rgb, job.width, job.height, &job.levels)
-                            .map(|rects| (rects, t.elapsed().as_secs_f64() * 1e3));
+                        let mut taken = Vec::new();
+                        let out = loop {
+                            let i = job.next.fetch_add(1, Ordering::Relaxed);
+                            let Some(levels) = job.chunks.get(i) else {
+                                break Ok((taken, t.elapsed().as_secs_f64() * 1e3));
+                            };
+                            match gc.detect_raw_rgb_levels_of_frame(&gpu, job.seq, &job.rgb, job.width, job.height, levels) {
+                                Ok(rects) => taken.push((i, rects)),
+                                // The other workers take the chunks left.
+                                Err(e) => break Err(e),
+                            }
+                        };
                         if reply_tx.send(out).is_err() {
                             return;
                         }
@@ -179,7 +187,7 @@ impl SplitCascade {
             workers.push(worker);
             adapter = ready?;
         }
-        Ok(Self { cascade: cascade.clone(), workers, adapter, costs: Costs::default() })
+        Ok(Self { cascade: cascade.clone(), workers, adapter, frames: 0 })
     }
 
     /// The adapter the workers run on (each has its own device of it).
@@ -192,26 +200,24 @@ impl SplitCascade {
         self.workers.iter().map(|w| w.cpu).collect()
     }
 
-    /// [`GpuCascade::detect_raw_rgb`], the levels split between the workers,
-    /// which run at once; the workers' candidates one after the other,
-    /// smallest windows first. The first frame of a size splits the levels
-    /// by their windows ([`split_levels`]); each later one by what the
-    /// levels cost the frame before (each worker's time spread over its
-    /// levels), so that on a video the workers finish together.
+    /// [`GpuCascade::detect_raw_rgb`], the frame's levels in chunks
+    /// ([`chunk_levels`]) that the workers, which run at once, take one
+    /// after the other as they finish; the candidates chunk after chunk,
+    /// smallest windows first.
     pub fn detect_raw_rgb(&mut self, rgb: &[u8], width: u32, height: u32, params: &DetectParams) -> Result<Vec<Rect>, CascadeError> {
         super::cpu::check_rgb(rgb, width, height)?;
         let levels = scale_levels(&self.cascade, width, height, params)?;
-        let runs = split_by_cost(&self.costs.estimate(&levels), self.workers.len());
+        let chunks: Vec<Vec<ScaleLevel>> = chunk_levels(&levels, self.workers.len()).into_iter().map(<[ScaleLevel]>::to_vec).collect();
+        let (chunks, next) = (Arc::new(chunks), Arc::new(AtomicUsize::new(0)));
+        let seq = self.frames;
+        self.frames += 1;
         let rgb: Arc<[u8]> = Arc::from(rgb);
         let mut first_err = None;
-        let mut sent = Vec::with_capacity(runs.len());
-        for (w, run) in self.workers.iter().zip(runs) {
-            if run.is_empty() {
-                continue;
-            }
-            let job = Job { rgb: Arc::clone(&rgb), width, height, levels: levels[run.clone()].to_vec() };
+        let mut sent = Vec::with_capacity(self.workers.len());
+        for w in self.workers.iter().take(chunks.len()) {
+            let job = Job { seq, rgb: Arc::clone(&rgb), width, height, chunks: Arc::clone(&chunks), next: Arc::clone(&next) };
             match w.jobs.as_ref().map(|jobs| jobs.send(job)) {
-                Some(Ok(())) => sent.push((w, run)),
+                Some(Ok(())) => sent.push(w),
                 _ => {
                     first_err.get_or_insert(CascadeError::from(dead(w.cpu)));
                 }
@@ -219,20 +225,31 @@ impl SplitCascade {
         }
         // Every reply of a job sent is collected before an error returns,
         // so that no worker's answer is left for the next frame.
-        let mut out = Vec::new();
-        for (w, run) in sent {
+        let mut found: Vec<Option<Vec<Rect>>> = vec![None; chunks.len()];
+        for w in sent {
             match w.replies.recv().map_err(|_| CascadeError::from(dead(w.cpu))).and_then(|r| r) {
-                Ok((rects, ms)) => {
-                    tracing::debug!(cpu = w.cpu, levels = ?run, ms, "split worker's run");
-                    out.extend(rects);
-                    self.costs.learn(run, ms);
+                Ok((taken, ms)) => {
+                    tracing::debug!(cpu = w.cpu, chunks = ?taken.iter().map(|t| t.0).collect::<Vec<_>>(), ms, "split worker's chunks");
+                    for (i, rects) in taken {
+                        if let Some(slot) = found.get_mut(i) {
+                            *slot = Some(rects);
+                        }
+                    }
                 }
                 Err(e) => {
                     first_err.get_or_insert(e);
                 }
             }
         }
-        first_err.map_or(Ok(out), Err)
+        if let Some(e) = first_err {
+            return Err(e);
+        }
+        // No worker failed, so every chunk was taken (a worker stops only
+        // when none is left).
+        if found.iter().any(Option::is_none) {
+            return Err(GpuError::Option { name: "CPU affinity", reason: "a chunk of the frame's levels was not searched".into() }.into());
+        }
+        Ok(found.into_iter().flatten().flatten().collect())
     }
 }
 
@@ -274,23 +291,20 @@ mod tests {
     }
 
     #[test]
-    fn costs_split_evenly_and_move_work_away_from_a_slow_run() {
-        // Eight levels of 100 windows each.
-        let levels: Vec<ScaleLevel> = (0..8).map(|_| level(10)).collect();
-        let mut costs = Costs::default();
-        let first = split_by_cost(&costs.estimate(&levels), 2);
-        assert_eq!(first, vec![0..4, 4..8]);
-        // The first run took three times as long a window: it gets fewer levels.
-        costs.learn(0..4, 30.0);
-        costs.learn(4..8, 10.0);
-        // Costs 30, 30, 30, 30, 10, 10, 10, 10: halves at 80, level 2 mostly below.
-        assert_eq!(split_by_cost(&costs.estimate(&levels), 2), vec![0..3, 3..8]);
-        // Other levels (another frame size) start over from windows.
-        let other: Vec<ScaleLevel> = (0..4).map(|_| level(20)).collect();
-        assert_eq!(split_by_cost(&costs.estimate(&other), 2), vec![0..2, 2..4]);
-        // More parts than levels: the extra runs are empty, all levels kept.
-        let runs = split_by_cost(&[1.0, 1.0], 4);
-        assert_eq!(runs.iter().map(|r| r.len()).sum::<usize>(), 2);
-        assert_eq!(runs.len(), 4);
+    fn cuts_follow_the_marks_and_keep_every_level() {
+        // Ten levels of the same cost; marks at 0.3, 0.5, 1.
+        assert_eq!(cut_at(&[1.0; 10], &[0.3, 0.5, 1.0]), vec![0..3, 3..5, 5..10]);
+        // A level whose midpoint passes a mark goes to the next run.
+        assert_eq!(cut_at(&[4.0, 1.0, 1.0], &[0.3, 1.0]), vec![0..0, 0..3]);
+        assert_eq!(cut_at(&[], &[0.5, 1.0]), vec![0..0, 0..0]);
+        // Chunks of the same levels for 2 workers: in order, complete,
+        // non-empty, at most 9, the first the largest.
+        let levels: Vec<ScaleLevel> = (0..30).map(|k| level(200 - 6 * k)).collect();
+        let chunks = chunk_levels(&levels, 2);
+        assert_eq!(chunks.concat(), levels);
+        assert!(chunks.len() <= 9 && chunks.len() >= 6, "{} chunks", chunks.len());
+        assert!(chunks.iter().all(|c| !c.is_empty()));
+        let w: Vec<u64> = chunks.iter().map(|c| c.iter().map(windows).sum()).collect();
+        assert!(w[0] > 2 * w[w.len() - 1], "{w:?}");
     }
 }
