@@ -256,8 +256,8 @@ fn rsqrt_rn(n: vec2<u32>) -> f32 {
     return rsqrt_search(bitcast<u32>(inverseSqrt(nf)), n);
 }
 
-// The correctly rounded f32 of 1 / sqrt(n) from a first guess `c` (its
-// bits) at most 8 ulps from it: inverseSqrt's (Vulkan allows 2 ulps).
+// The correctly rounded f32 of 1 / sqrt(n) from the bits `first` of a
+// float at most 8 ulps from it, such as inverseSqrt's (Vulkan allows 2).
 fn rsqrt_search(first: u32, n: vec2<u32>) -> f32 {
     var c = first;
     // Walk up while 1/sqrt(n) lies above c's upper midpoint.
