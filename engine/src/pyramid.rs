@@ -396,9 +396,10 @@ pub struct GrayFrame {
 }
 
 impl GrayFrame {
-    /// The gray frame of `width` x `height` frames. Errors: a frame whose
-    /// texture would pass the adapter's largest 2-D texture.
+    /// The gray frame of `width` x `height` frames. Errors: an empty frame,
+    /// a side over 65535, or a texture past the adapter's largest 2-D one.
     pub fn new(gpu: &Gpu, width: u32, height: u32) -> Result<Self, GpuError> {
+        check_frame(width, height)?;
         let texels = (u64::from(width) * u64::from(height)).div_ceil(16) + 1;
         let rows = texels.div_ceil(u64::from(GRAY_TEXELS_PER_ROW));
         let max = gpu.device().limits().max_texture_dimension_2d;
@@ -496,7 +497,6 @@ impl Pyramid {
         target: IntegralTarget,
         tilted: bool,
     ) -> Result<Self, GpuError> {
-        check_frame(width, height)?;
         Self::with_target_and_gray(gpu, levels, target, tilted, GrayFrame::new(gpu, width, height)?)
     }
 
@@ -509,8 +509,8 @@ impl Pyramid {
         tilted: bool,
         gray: GrayFrame,
     ) -> Result<Self, GpuError> {
+        // A GrayFrame is of a frame a pyramid can take (GrayFrame::new).
         let (width, height) = (gray.width, gray.height);
-        check_frame(width, height)?;
         let layout = layout(width, height, levels, &target.offsets)?;
         if let Some(st) = &target.strips {
             if tilted {
