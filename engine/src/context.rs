@@ -153,6 +153,50 @@ pub struct GpuOptions {
     pub no_f64: bool,
 }
 
+/// The adapter [`Gpu::with_options`] would take, without making a device:
+/// what a caller asks before it chooses how to run (the CLI pins its thread
+/// and splits detections on a software adapter, and the pinning must come
+/// before the device whose driver threads inherit it).
+pub fn probe_adapter(options: &GpuOptions) -> Result<wgpu::AdapterInfo, GpuError> {
+    pollster::block_on(pick_adapter(options)).map(|a| a.get_info())
+}
+
+async fn pick_adapter(options: &GpuOptions) -> Result<wgpu::Adapter, GpuError> {
+    // 1. An instance with no display handle: compute only, headless.
+    let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
+
+    // 2. The adapter: by name if one was asked for, else wgpu's choice.
+    let wanted = options
+        .adapter_name
+        .clone()
+        .or_else(|| std::env::var("WGPU_ADAPTER_NAME").ok())
+        .filter(|s| !s.is_empty());
+    let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
+    let adapter = match wanted {
+        Some(name) => {
+            let needle = name.to_lowercase();
+            let seen: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
+            adapters
+                .into_iter()
+                .find(|a| a.get_info().name.to_lowercase().contains(&needle))
+                .ok_or(GpuError::AdapterNotFound { wanted: name, seen })?
+        }
+        None => {
+            let power_preference = wgpu::PowerPreference::from_env().unwrap_or(wgpu::PowerPreference::HighPerformance);
+            instance
+                .request_adapter(&wgpu::RequestAdapterOptions {
+                    power_preference,
+                    force_fallback_adapter: false,
+                    compatible_surface: None,
+                    apply_limit_buckets: false,
+                })
+                .await
+                .map_err(|e| GpuError::NoAdapter(e.to_string()))?
+        }
+    };
+    Ok(adapter)
+}
+
 /// The GPU context that every kernel borrows.
 #[derive(Debug, Clone)]
 pub struct Gpu {
@@ -200,38 +244,7 @@ impl Gpu {
             Some(w) => w,
             None => WaitPolicy::from_env()?,
         };
-        // 1. An instance with no display handle: compute only, headless.
-        let instance = wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env());
-
-        // 2. The adapter: by name if one was asked for, else wgpu's choice.
-        let wanted = options
-            .adapter_name
-            .clone()
-            .or_else(|| std::env::var("WGPU_ADAPTER_NAME").ok())
-            .filter(|s| !s.is_empty());
-        let adapters = instance.enumerate_adapters(wgpu::Backends::all()).await;
-        let adapter = match wanted {
-            Some(name) => {
-                let needle = name.to_lowercase();
-                let seen: Vec<String> = adapters.iter().map(|a| a.get_info().name).collect();
-                adapters
-                    .into_iter()
-                    .find(|a| a.get_info().name.to_lowercase().contains(&needle))
-                    .ok_or(GpuError::AdapterNotFound { wanted: name, seen })?
-            }
-            None => {
-                let power_preference = wgpu::PowerPreference::from_env().unwrap_or(wgpu::PowerPreference::HighPerformance);
-                instance
-                    .request_adapter(&wgpu::RequestAdapterOptions {
-                        power_preference,
-                        force_fallback_adapter: false,
-                        compatible_surface: None,
-                        apply_limit_buckets: false,
-                    })
-                    .await
-                    .map_err(|e| GpuError::NoAdapter(e.to_string()))?
-            }
-        };
+        let adapter = pick_adapter(options).await?;
 
         // 3. Check the limits the kernels need before asking for them, so the
         //    error names the limit instead of a generic device failure.

@@ -22,7 +22,7 @@ pub mod shaders;
 pub mod skin;
 pub mod testing;
 
-pub use context::{AdapterReport, DEFAULT_SPIN, Gpu, GpuOptions, WaitPolicy, required_limits};
+pub use context::{AdapterReport, DEFAULT_SPIN, Gpu, GpuOptions, WaitPolicy, probe_adapter, required_limits};
 /// The wgpu this engine is built on, for callers that record their own passes.
 pub use wgpu;
 pub use error::GpuError;
