@@ -224,8 +224,6 @@ pub struct Y4mReader<R> {
     tables: YccToRgb,
     /// One frame's planes, reused.
     planes: Vec<u8>,
-    /// The chroma terms of one chroma row, reused.
-    chroma_row: Vec<[i32; 3]>,
     line: Vec<u8>,
     index: u64,
     done: bool,
@@ -273,7 +271,6 @@ impl<R: BufRead> Y4mReader<R> {
             header,
             tables,
             planes: Vec::new(),
-            chroma_row: Vec::new(),
             line,
             index: 0,
             done: false,
@@ -332,49 +329,14 @@ impl<R: BufRead> Y4mReader<R> {
         };
         let cw = w.div_ceil(sx);
         let (cb_plane, cr_plane) = chroma.split_at(chroma.len() / 2);
-        self.chroma_row.resize(cw, [0; 3]);
-        for (row, (y_row, out_row)) in luma
-            .chunks_exact(w)
-            .zip(rgb.chunks_exact_mut(w * 3))
-            .enumerate()
-        {
-            if row % sy == 0 {
-                let c0 = (row / sy) * cw;
-                for ((slot, &cb), &cr) in self
-                    .chroma_row
-                    .iter_mut()
-                    .zip(&cb_plane[c0..c0 + cw])
-                    .zip(&cr_plane[c0..c0 + cw])
-                {
-                    *slot = t.chroma(cb, cr);
-                }
-            }
+        for (row, (y_row, out_row)) in luma.chunks_exact(w).zip(rgb.chunks_exact_mut(w * 3)).enumerate() {
+            let c0 = (row / sy) * cw;
+            let (cb, cr) = (&cb_plane[c0..c0 + cw], &cr_plane[c0..c0 + cw]);
             match sx {
-                1 => expand_row::<1>(t, y_row, &self.chroma_row, out_row),
-                2 => expand_row::<2>(t, y_row, &self.chroma_row, out_row),
-                _ => expand_row::<4>(t, y_row, &self.chroma_row, out_row),
+                1 => t.row::<1>(y_row, cb, cr, out_row),
+                2 => t.row::<2>(y_row, cb, cr, out_row),
+                _ => t.row::<4>(y_row, cb, cr, out_row),
             }
-        }
-    }
-}
-
-/// One row: each run of `SX` luma pixels shares one chroma term. Whole
-/// runs go through `chunks_exact` (no bounds checks in the loop); a partial
-/// last run (odd widths) after it.
-#[inline]
-fn expand_row<const SX: usize>(t: &YccToRgb, y_row: &[u8], chroma: &[[i32; 3]], out: &mut [u8]) {
-    let runs = y_row.chunks_exact(SX);
-    let tail = runs.remainder();
-    let mut outs = out.chunks_exact_mut(3 * SX);
-    for ((ys, o), &c) in runs.zip(outs.by_ref()).zip(chroma) {
-        for k in 0..SX {
-            t.pixel(ys[k], c, &mut o[3 * k..3 * k + 3]);
-        }
-    }
-    let out_tail = outs.into_remainder();
-    if let Some(&c) = chroma.get(y_row.len() / SX) {
-        for (&y, px) in tail.iter().zip(out_tail.chunks_exact_mut(3)) {
-            t.pixel(y, c, px);
         }
     }
 }

@@ -16,9 +16,10 @@
 //! Full range ("JPEG", `XCOLORRANGE=FULL`): `y = Y/255`, `cb = (Cb-128)/255`.
 //! Limited range ("TV", the Y4M default): `y = (Y-16)/219`,
 //! `cb = (Cb-128)/224`. Results are rounded and clamped to 0..=255.
-//! The decoder precomputes, per 8-bit code, the terms scaled by 2^16 (five
-//! tables of 256 `i32`), so a pixel costs three table look-ups, adds and a
-//! clamp; nothing is allocated per pixel or per frame.
+//! Each term is linear in its 8-bit code, scaled by 2^16: the decoder
+//! computes rows in blocks of SIMD arithmetic ([`YccToRgb::row`]), and keeps
+//! the same terms in five tables of 256 `i32` for single pixels; nothing is
+//! allocated per pixel or per frame.
 //!
 //! The encoder ([`RgbToYcc`]) is the inverse with the same weights:
 //! `Y = Kr R + Kg G + Kb B`, `Cb = (B - Y) / (2(1-Kb))`,
@@ -57,7 +58,9 @@ const SHIFT: u32 = 16;
 const ONE: f64 = (1u32 << SHIFT) as f64;
 const HALF: i32 = 1 << (SHIFT - 1);
 
-/// Look-up tables for YCbCr -> RGB (see the module docs).
+/// YCbCr -> RGB (see the module docs): each term is linear in its code,
+/// `k * code + offset` in 2^16 fixed point; the tables hold the same terms
+/// per code, so [`YccToRgb::pixel`] and [`YccToRgb::row`] agree exactly.
 #[derive(Debug, Clone)]
 pub struct YccToRgb {
     /// Luma term plus the rounding half, scaled by 2^16.
@@ -66,7 +69,19 @@ pub struct YccToRgb {
     cb_g: [i32; 256],
     cr_g: [i32; 256],
     cb_b: [i32; 256],
+    /// The terms' slopes and the luma term's offset: `y = ky * Y + y0`,
+    /// `cr_r = kr * (Cr - 128)`, and so on.
+    ky: i32,
+    y0: i32,
+    k_cr_r: i32,
+    k_cb_g: i32,
+    k_cr_g: i32,
+    k_cb_b: i32,
 }
+
+/// Pixels per block in [`YccToRgb::row`]: its arithmetic runs in SIMD
+/// lanes, then the block is interleaved into RGB.
+const ROW_BLOCK: usize = 16;
 
 impl YccToRgb {
     pub fn new(matrix: ColorMatrix, range: ColorRange) -> Self {
@@ -76,24 +91,69 @@ impl YccToRgb {
             ColorRange::Full => (0.0, 1.0, 1.0),
             ColorRange::Limited => (16.0, 255.0 / 219.0, 255.0 / 224.0),
         };
-        let table = |f: &dyn Fn(f64) -> f64| {
+        let fx = |v: f64| (v * ONE).round() as i32;
+        let ky = fx(y_scale);
+        let y0 = HALF - fx(y_off * y_scale);
+        let k_cr_r = fx(c_scale * 2.0 * (1.0 - kr));
+        let k_cb_g = fx(-c_scale * 2.0 * kb * (1.0 - kb) / kg);
+        let k_cr_g = fx(-c_scale * 2.0 * kr * (1.0 - kr) / kg);
+        let k_cb_b = fx(c_scale * 2.0 * (1.0 - kb));
+        let table = |k: i32, offset: i32| {
             let mut t = [0i32; 256];
-            for (v, slot) in t.iter_mut().enumerate() {
-                *slot = (f(v as f64) * ONE).round() as i32;
+            for (v, slot) in (0i32..).zip(t.iter_mut()) {
+                *slot = k * (v - offset);
             }
             t
         };
-        let y = table(&|v| (v - y_off) * y_scale);
-        let mut y_round = y;
-        for v in &mut y_round {
-            *v += HALF;
+        let mut y = table(ky, 0);
+        for v in &mut y {
+            *v += y0;
         }
         Self {
-            y: y_round,
-            cr_r: table(&|v| (v - 128.0) * c_scale * 2.0 * (1.0 - kr)),
-            cb_g: table(&|v| -(v - 128.0) * c_scale * 2.0 * kb * (1.0 - kb) / kg),
-            cr_g: table(&|v| -(v - 128.0) * c_scale * 2.0 * kr * (1.0 - kr) / kg),
-            cb_b: table(&|v| (v - 128.0) * c_scale * 2.0 * (1.0 - kb)),
+            y,
+            cr_r: table(k_cr_r, 128),
+            cb_g: table(k_cb_g, 128),
+            cr_g: table(k_cr_g, 128),
+            cb_b: table(k_cb_b, 128),
+            ky,
+            y0,
+            k_cr_r,
+            k_cb_g,
+            k_cr_g,
+            k_cb_b,
+        }
+    }
+
+    /// One row of packed RGB from its planes' rows: pixel `i` takes chroma
+    /// sample `i / SX` (`SX` = 1, 2 or 4, the horizontal subsampling);
+    /// `out` holds `3 * y.len()` bytes, `cb` and `cr` `y.len().div_ceil(SX)`.
+    /// The same values as [`YccToRgb::pixel`], computed in blocks whose
+    /// arithmetic the compiler vectorises (the tables' look-ups do not).
+    pub fn row<const SX: usize>(&self, y: &[u8], cb: &[u8], cr: &[u8], out: &mut [u8]) {
+        let whole = y.len() / ROW_BLOCK * ROW_BLOCK;
+        let (y_head, y_tail) = y.split_at(whole);
+        let (out_head, out_tail) = out.split_at_mut((3 * whole).min(out.len()));
+        let chroma = cb.chunks_exact(ROW_BLOCK / SX).zip(cr.chunks_exact(ROW_BLOCK / SX));
+        for ((ys, o), (cbs, crs)) in y_head.chunks_exact(ROW_BLOCK).zip(out_head.chunks_exact_mut(3 * ROW_BLOCK)).zip(chroma) {
+            let (mut r, mut g, mut b) = ([0u8; ROW_BLOCK], [0u8; ROW_BLOCK], [0u8; ROW_BLOCK]);
+            for k in 0..ROW_BLOCK {
+                let l = self.ky * i32::from(ys[k]) + self.y0;
+                let u = i32::from(cbs[k / SX]) - 128;
+                let v = i32::from(crs[k / SX]) - 128;
+                r[k] = clamp_shift(l + self.k_cr_r * v);
+                g[k] = clamp_shift(l + self.k_cb_g * u + self.k_cr_g * v);
+                b[k] = clamp_shift(l + self.k_cb_b * u);
+            }
+            // The interleave alone: byte moves, the clamps are done above.
+            for (k, px) in o.chunks_exact_mut(3).enumerate() {
+                px.copy_from_slice(&[r[k], g[k], b[k]]);
+            }
+        }
+        for (i, (&luma, px)) in y_tail.iter().zip(out_tail.chunks_exact_mut(3)).enumerate() {
+            let c = (whole + i) / SX;
+            if let (Some(&u), Some(&v)) = (cb.get(c), cr.get(c)) {
+                self.pixel(luma, self.chroma(u, v), px);
+            }
         }
     }
 
@@ -226,6 +286,40 @@ mod tests {
                             }
                         }
                     }
+                }
+            }
+        }
+    }
+
+    /// The blocked rows give the tables' pixels exactly, whole blocks and
+    /// tails, for every subsampling.
+    #[test]
+    fn rows_match_the_tables() {
+        let mut state = 0x9e37_79b9_u32;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            (state >> 24) as u8
+        };
+        for (matrix, range) in [(ColorMatrix::Bt601, ColorRange::Limited), (ColorMatrix::Bt709, ColorRange::Full)] {
+            let t = YccToRgb::new(matrix, range);
+            for width in [1usize, 15, 16, 17, 37, 64] {
+                let y: Vec<u8> = (0..width).map(|_| next()).collect();
+                let (cb, cr): (Vec<u8>, Vec<u8>) = (0..width).map(|_| (next(), next())).unzip();
+                for sx in [1usize, 2, 4] {
+                    let mut got = vec![0u8; 3 * width];
+                    let (cbs, crs) = (&cb[..width.div_ceil(sx)], &cr[..width.div_ceil(sx)]);
+                    match sx {
+                        1 => t.row::<1>(&y, cbs, crs, &mut got),
+                        2 => t.row::<2>(&y, cbs, crs, &mut got),
+                        _ => t.row::<4>(&y, cbs, crs, &mut got),
+                    }
+                    let mut want = vec![0u8; 3 * width];
+                    for (i, px) in want.chunks_exact_mut(3).enumerate() {
+                        t.pixel(y[i], t.chroma(cbs[i / sx], crs[i / sx]), px);
+                    }
+                    assert_eq!(got, want, "{matrix:?} {range:?} width {width} sx {sx}");
                 }
             }
         }
