@@ -114,3 +114,165 @@ fn probe_reads_and_converts() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!((v["frames"].as_u64(), v["fps"].as_f64()), (Some(2), Some(25.0)));
 }
+
+#[test]
+fn y4m_on_stdin_is_recognised_by_its_signature() {
+    let dir = scratch("stdin-y4m");
+    let clip = dir.join("clip.y4m");
+    write_y4m(&clip, 3);
+    let bytes = std::fs::read(&clip).unwrap();
+    let out = marionette(&["probe", "-", "--json"], Some(&bytes));
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64(), v["frames"].as_u64()), (Some(6), Some(4), Some(3)));
+    assert_eq!((v["fps"].as_f64(), v["last_timestamp"].as_f64()), (Some(30.0), Some(2.0 / 30.0)));
+
+    let line = fails(&["probe", "-"], Some(&[]));
+    assert!(line.contains("stdin: no input") && line.contains("Y4M"), "{line}");
+}
+
+/// True when ffmpeg is on PATH; outside CI a test without it is skipped with
+/// a message, under CI (`CI` set) its absence fails the test.
+fn have_ffmpeg() -> bool {
+    let found = Command::new("ffmpeg")
+        .arg("-version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success());
+    if !found {
+        assert!(std::env::var_os("CI").is_none(), "ffmpeg must be installed under CI (.ci/setup)");
+        eprintln!("skipped: ffmpeg is not on PATH");
+    }
+    found
+}
+
+/// `marionette ARGS` with `env` set, failing the test if it runs longer
+/// than a minute (a decoder that hangs must not hang the suite).
+fn marionette_timed(args: &[&str], env: &[(&str, &std::ffi::OsStr)]) -> Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_marionette"))
+        .args(args)
+        .env_remove("RUST_LOG")
+        .envs(env.iter().copied())
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let drain = |mut pipe: Box<dyn std::io::Read + Send>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            let _ = pipe.read_to_end(&mut bytes);
+            bytes
+        })
+    };
+    let stdout = drain(Box::new(child.stdout.take().unwrap()));
+    let stderr = drain(Box::new(child.stderr.take().unwrap()));
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let status = loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            break status;
+        }
+        let timed_out = std::time::Instant::now() > deadline;
+        if timed_out {
+            let _ = child.kill();
+            let _ = child.wait();
+        }
+        assert!(!timed_out, "marionette {args:?} still running after a minute");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    };
+    Output { status, stdout: stdout.join().unwrap(), stderr: stderr.join().unwrap() }
+}
+
+/// The one stderr line of a clean failure.
+fn one_line_failure(args: &[&str], out: &Output) -> String {
+    let err = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+    assert!(!err.contains("panicked"), "{args:?}: {err}");
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 1, "{args:?}: not one line: {err:?}");
+    lines[0].to_owned()
+}
+
+#[test]
+fn video_files_open_through_ffmpeg() {
+    if !have_ffmpeg() {
+        return;
+    }
+    let dir = scratch("ffmpeg");
+    let y4m = dir.join("synth.y4m");
+    let out = marionette_timed(
+        &["synth", "-o", y4m.to_str().unwrap(), "--frames", "20", "--size", "160x120", "--fps", "25"],
+        &[],
+    );
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let encoders = Command::new("ffmpeg").args(["-hide_banner", "-encoders"]).output().unwrap();
+    let codec = if String::from_utf8_lossy(&encoders.stdout).contains(" libx264 ") { "libx264" } else { "mpeg4" };
+    let mp4 = dir.join("clip.mp4");
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-y", "-i"])
+        .arg(&y4m)
+        .args(["-c:v", codec, "-pix_fmt", "yuv420p"])
+        .arg(&mp4)
+        .status()
+        .unwrap();
+    assert!(status.success(), "ffmpeg could not encode {}", mp4.display());
+
+    let out = marionette_timed(&["probe", mp4.to_str().unwrap(), "--json"], &[]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!((v["width"].as_u64(), v["height"].as_u64(), v["frames"].as_u64()), (Some(160), Some(120), Some(20)));
+    assert_eq!(v["fps"].as_f64(), Some(25.0));
+    assert!((v["last_timestamp"].as_f64().unwrap() - 19.0 / 25.0).abs() < 1e-9, "{v}");
+
+    // ffmpeg's own pipe: `ffmpeg -i clip.mp4 -f yuv4mpegpipe - | marionette probe -`.
+    let mut ffmpeg = Command::new("ffmpeg")
+        .args(["-v", "error", "-nostdin", "-i"])
+        .arg(&mp4)
+        .args(["-f", "yuv4mpegpipe", "-"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_marionette"))
+        .args(["probe", "-"])
+        .env_remove("RUST_LOG")
+        .stdin(Stdio::from(ffmpeg.stdout.take().unwrap()))
+        .output()
+        .unwrap();
+    assert!(ffmpeg.wait().unwrap().success());
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(String::from_utf8_lossy(&out.stdout).trim(), "-: 160x120, 25.000 fps, 20 frames");
+
+    // A file of random bytes named .mp4 fails on one line, and soon.
+    let noise = dir.join("noise.mp4");
+    let mut x = 0x9e37_79b9_u32;
+    let bytes: Vec<u8> = (0..32 * 1024)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 17;
+            x ^= x << 5;
+            x as u8
+        })
+        .collect();
+    std::fs::write(&noise, &bytes).unwrap();
+    let args = ["probe", noise.to_str().unwrap()];
+    let line = one_line_failure(&args, &marionette_timed(&args, &[]));
+    assert!(line.starts_with(&format!("marionette: {}: ffmpeg cannot decode it: ", noise.display())), "{line}");
+}
+
+#[test]
+fn without_ffmpeg_the_error_names_the_package() {
+    let dir = scratch("no-ffmpeg");
+    let clip = dir.join("clip.mkv");
+    std::fs::write(&clip, [0x1a, 0x45, 0xdf, 0xa3, 0, 0, 0, 0]).unwrap();
+    let empty = dir.join("empty-path");
+    std::fs::create_dir_all(&empty).unwrap();
+    let args = ["probe", clip.to_str().unwrap()];
+    let out = marionette_timed(&args, &[("PATH", empty.as_os_str())]);
+    let line = one_line_failure(&args, &out);
+    assert!(
+        line.contains("clip.mkv") && line.contains("ffmpeg, which is not on PATH")
+            && line.contains("install ffmpeg (Debian: apt-get install ffmpeg)"),
+        "{line}"
+    );
+}

@@ -1,7 +1,7 @@
 //! The frame every source yields.
 
 /// One RGB8 frame of image space, row-major, `width * height * 3` bytes.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct Frame {
     /// 0-based index in its source.
     pub index: u64,

@@ -7,8 +7,10 @@ use marionette_host::source::{FrameSource, SourceOptions, open_source, parse_siz
 #[derive(Debug, Clone, clap::Args)]
 pub struct SourceArgs {
     /// Frames to read: an image, a directory of numbered frames, a .y4m
-    /// file, `-` (raw RGB24 on stdin; needs --size), /dev/videoN (a camera,
-    /// with the `camera` feature) or `synth[:SCRIPT]`.
+    /// file, a video file (.mp4, .mkv, .avi, .mov, ...; decoded by ffmpeg,
+    /// which must be on PATH), `-` (a Y4M stream on stdin, else raw RGB24
+    /// with --size), /dev/videoN (a camera, with the `camera` feature) or
+    /// `synth[:SCRIPT]`.
     pub input: String,
     /// Frame size WxH of raw RGB24 input (`-`, *.rgb); the capture size of a camera.
     #[arg(long, value_name = "WxH", value_parser = size_arg)]

@@ -4,18 +4,21 @@
 //!
 //! | spec | source |
 //! |---|---|
-//! | `-` | raw RGB24 frames on stdin; needs a size (`--size WxH`), fps default 30 |
+//! | `-` | a Y4M stream on stdin (recognised by its signature), else raw RGB24 frames; raw needs a size (`--size WxH`), fps default 30 |
 //! | `/dev/videoN` | a V4L2 camera, MJPEG or YUYV (cargo feature `camera`) |
 //! | `synth`, `synth:<script>` | the synthetic performer |
 //! | a directory | numbered PNG/JPEG frames, in the order of the number in the name |
 //! | `*.y4m` (or any file starting `YUV4MPEG2 `) | a Y4M stream |
 //! | `*.rgb`, `*.raw` | raw RGB24 frames in a file; needs a size |
+//! | `*.mp4`, `*.mkv`, `*.avi`, `*.mov`, `*.webm`, ... (or a file that starts like one) | a video decoded by ffmpeg (on PATH) to Y4M; frame times from the container's rate |
 //! | any other file | a still PNG or JPEG image: one frame |
 //!
 //! Every error is a one-line [`HostError::Source`] naming the file (and the
 //! frame, for a stream); no input makes a source panic.
 
+pub mod ahead;
 mod dir;
+mod ffmpeg;
 mod image;
 mod raw;
 pub mod y4m;
@@ -24,9 +27,12 @@ pub mod yuv;
 #[cfg(feature = "camera")]
 mod camera;
 
+use std::io::{BufRead, Read};
 use std::path::Path;
 
+pub use ahead::ReadAhead;
 pub use dir::DirSource;
+pub use ffmpeg::FfmpegSource;
 pub use image::ImageSource;
 pub use raw::RawRgbSource;
 pub use y4m::{Y4mChroma, Y4mColorspace, Y4mHeader, Y4mReader, Y4mWriter, Y4mWriterOptions};
@@ -123,24 +129,57 @@ pub fn open_source(spec: &str, options: &SourceOptions) -> Result<Box<dyn FrameS
             crate::synth::SynthSource::open(s, options.size, options.fps)?,
         )),
         "-" => {
-            let Some((w, h)) = options.size else {
+            use std::io::IsTerminal;
+            let stdin = std::io::stdin();
+            // Reading a terminal would wait for typing that never comes.
+            if stdin.is_terminal() {
                 return Err(source_err(
                     "stdin",
-                    "raw RGB24 on stdin needs the frame size (--size WxH)",
+                    "stdin is a terminal: pipe in a Y4M stream, or raw RGB24 frames with --size WxH",
                 ));
-            };
-            let fps = options.fps.unwrap_or(DEFAULT_FPS);
-            Ok(Box::new(RawRgbSource::new(
-                std::io::stdin().lock(),
-                "stdin",
-                w,
-                h,
-                fps,
-            )?))
+            }
+            open_stream(stdin.lock(), "stdin", options)
         }
         s if s.starts_with("/dev/video") => open_camera(s, options),
         _ => open_path(Path::new(spec), options),
     }
+}
+
+/// A stream on a pipe: Y4M if it starts with the signature, else raw RGB24.
+/// The bytes peeked at are put back in front of the stream.
+fn open_stream<R: BufRead + std::fmt::Debug + 'static>(
+    mut reader: R,
+    name: &str,
+    options: &SourceOptions,
+) -> Result<Box<dyn FrameSource>, HostError> {
+    let magic = y4m_magic();
+    let mut head = Vec::with_capacity(magic.len());
+    (&mut reader)
+        .take(magic.len() as u64)
+        .read_to_end(&mut head)
+        .map_err(|e| source_err(name, io_reason(&e)))?;
+    if head.is_empty() {
+        return Err(source_err(
+            name,
+            "no input (expected a Y4M stream, or raw RGB24 frames with --size WxH)",
+        ));
+    }
+    let is_y4m = head == magic;
+    let stream = std::io::Cursor::new(head).chain(reader);
+    if is_y4m {
+        if options.size.is_some() {
+            tracing::debug!("{name} is Y4M: its header gives the size, --size is ignored");
+        }
+        return Ok(Box::new(Y4mReader::new(stream, name, options.fps)?));
+    }
+    let Some((w, h)) = options.size else {
+        return Err(source_err(
+            name,
+            "raw RGB24 needs the frame size (--size WxH); a Y4M stream would start with YUV4MPEG2",
+        ));
+    };
+    let fps = options.fps.unwrap_or(DEFAULT_FPS);
+    Ok(Box::new(RawRgbSource::new(stream, name, w, h, fps)?))
 }
 
 #[cfg(feature = "camera")]
@@ -187,8 +226,15 @@ fn open_path(path: &Path, options: &SourceOptions) -> Result<Box<dyn FrameSource
         }
         _ => {}
     }
-    if starts_with(path, y4m_magic()).map_err(|e| source_err(&name, io_reason(&e)))? {
+    // Enough for every signature `ffmpeg::sniff` knows (MPEG-TS repeats its
+    // sync byte after 188 bytes).
+    let head = read_head(path, 192).map_err(|e| source_err(&name, io_reason(&e)))?;
+    if head.starts_with(y4m_magic()) {
         return Ok(Box::new(Y4mReader::open(path, options.fps)?));
+    }
+    let video_ext = ext.as_deref().is_some_and(|e| ffmpeg::EXTENSIONS.contains(&e));
+    if video_ext || ffmpeg::sniff(&head) {
+        return Ok(Box::new(FfmpegSource::open(path, options.fps)?));
     }
     Ok(Box::new(ImageSource::open(path)?))
 }
@@ -197,18 +243,11 @@ fn y4m_magic() -> &'static [u8] {
     b"YUV4MPEG2 "
 }
 
-fn starts_with(path: &Path, magic: &[u8]) -> std::io::Result<bool> {
-    use std::io::Read;
-    let mut head = vec![0u8; magic.len()];
-    let mut file = std::fs::File::open(path)?;
-    let mut got = 0;
-    while got < head.len() {
-        match file.read(&mut head[got..])? {
-            0 => break,
-            n => got += n,
-        }
-    }
-    Ok(got == magic.len() && head == magic)
+/// The first `n` bytes of a file (fewer if it is shorter).
+fn read_head(path: &Path, n: u64) -> std::io::Result<Vec<u8>> {
+    let mut head = Vec::new();
+    std::fs::File::open(path)?.take(n).read_to_end(&mut head)?;
+    Ok(head)
 }
 
 /// A [`HostError::Source`] on one line.

@@ -194,9 +194,52 @@ fn y4m_by_extension_or_signature() {
     assert!(err_of(p.to_str().unwrap(), &SourceOptions::default()).contains("empty"));
 }
 
+/// [`open_stream`] on bytes, as `-` opens stdin.
+fn stream_of(bytes: &[u8], options: &SourceOptions) -> Result<Box<dyn FrameSource>, HostError> {
+    open_stream(Cursor::new(bytes.to_vec()), "stdin", options)
+}
+
+#[test]
+fn stream_is_y4m_by_its_signature_else_raw() {
+    let mut y4m = Vec::new();
+    let mut w = Y4mWriter::new(
+        &mut y4m,
+        "mem",
+        2,
+        2,
+        Y4mWriterOptions::default().with_fps(12.0).unwrap(),
+    )
+    .unwrap();
+    for v in [20u8, 200] {
+        w.write_frame(&Frame::new(0, 0.0, 2, 2, vec![v; 12]).unwrap()).unwrap();
+    }
+    w.finish().unwrap();
+    // --size does not turn a Y4M stream into raw.
+    for size in [None, Some((4, 4))] {
+        let mut s = stream_of(&y4m, &SourceOptions { size, fps: None }).unwrap();
+        assert_eq!((s.name(), s.width(), s.height(), s.fps()), ("stdin", 2, 2, Some(12.0)));
+        let got: Vec<(f64, u8)> = frames(s.as_mut()).map(|f| f.unwrap()).map(|f| (f.timestamp, f.rgb[0])).collect();
+        assert_eq!(got.len(), 2);
+        assert_eq!(got[1].0, 1.0 / 12.0);
+        assert!(got[0].1.abs_diff(20) <= 1 && got[1].1.abs_diff(200) <= 1, "{got:?}");
+    }
+    // A stream shorter than the signature, and bytes that only resemble it.
+    let e = stream_of(b"YUV4", &SourceOptions::default()).err().unwrap().to_string();
+    assert!(e.starts_with("stdin: ") && e.contains("--size"), "{e}");
+    let raw = b"YUV4MPEG2_and_more_bytes";
+    let opts = SourceOptions { size: Some((2, 2)), fps: None };
+    let mut s = stream_of(raw, &opts).unwrap();
+    // The peeked bytes are part of the first raw frame.
+    assert_eq!(&s.next_frame().unwrap().unwrap().rgb[..], &raw[..12]);
+    let e = stream_of(b"YUV4MPEG2 W2\n", &SourceOptions::default()).err().unwrap().to_string();
+    assert!(e.starts_with("stdin: ") && e.contains("height"), "{e}");
+}
+
 #[test]
 fn specs_that_are_not_files() {
-    let e = err_of("-", &SourceOptions::default());
+    let e = stream_of(b"", &SourceOptions::default()).err().unwrap().to_string();
+    assert_eq!(e, "stdin: no input (expected a Y4M stream, or raw RGB24 frames with --size WxH)");
+    let e = stream_of(&[0u8; 24], &SourceOptions::default()).err().unwrap().to_string();
     assert!(e.starts_with("stdin: ") && e.contains("--size"), "{e}");
     assert!(err_of("synth:nonexistent.toml", &SourceOptions::default()).starts_with("synth:nonexistent.toml: "));
     #[cfg(not(feature = "camera"))]
