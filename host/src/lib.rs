@@ -5,6 +5,7 @@
 //! Tracking Module's tracks and Kalman filters, gravity fusion, and the
 //! mapping to the marionette control space.
 
+pub mod embed;
 pub mod error;
 pub mod frame;
 pub mod imu;
