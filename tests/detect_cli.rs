@@ -163,8 +163,10 @@ fn detect_reads_the_synth_source_directly() {
 }
 
 /// `--cpus` splits each detection between one device per CPU: the same
-/// faces as one device, on two shared photos; a CPU the process may not use
-/// and the skin gate are refused with errors that say so.
+/// faces as one device (`--no-split`) and as the default (a split over all
+/// CPUs on a software adapter with several, as its log says), on two shared
+/// photos; a CPU the process may not use and the skin gate are refused with
+/// errors that say so.
 #[test]
 fn detect_split_between_cpus_finds_the_same_faces() {
     let Some(dir) = marionette_engine::testing::shared_dir() else { return };
@@ -179,10 +181,19 @@ fn detect_split_between_cpus_finds_the_same_faces() {
         assert!(out.status.success(), "{extra:?}: {}", String::from_utf8_lossy(&out.stderr));
         json_lines(&out.stdout)
     };
-    let one = run(&[]);
+    let one = run(&["--no-split"]);
     assert_eq!(one.len(), 2);
     assert!(one.iter().all(|l| !l["faces"].as_array().unwrap().is_empty()), "{one:?}");
     assert_eq!(run(&["--cpus", &list]), one);
+    assert_eq!(run(&[]), one);
+    let out = Command::new(env!("CARGO_BIN_EXE_marionette")).args(["-v", "detect"]).arg(&imgs[0]).env_remove("RUST_LOG").output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    let software = marionette_engine::testing::test_gpu().is_some_and(|g| g.report().is_software());
+    if software && cpus.len() > 1 {
+        assert!(log.contains("each detection is split between one device per CPU"), "{log}");
+    } else {
+        assert!(log.contains("one device on"), "{log}");
+    }
     for (args, want) in [(["--cpus", "100000"], "CPU 100000"), (["--cpus", "0"], "skin gate")] {
         let mut a: Vec<&str> = vec!["detect"];
         a.extend(args);

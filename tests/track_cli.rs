@@ -1,6 +1,8 @@
-//! `marionette track --pin-cpu N` runs the same tracker on one core: the
-//! same lines as unpinned; a CPU the process may not use is an error that
-//! names it.
+//! `marionette track`'s placements give the same lines: the default (on a
+//! software adapter with several cores, pinned with decoding on another
+//! core, and the log says so), `--no-pin` and `--pin-cpu N`; a CPU the
+//! process may not use is an error that names it. A headless run prints no
+//! driver warnings, with `XDG_RUNTIME_DIR` unset.
 #![expect(clippy::unwrap_used, reason = "test")]
 
 use std::process::Command;
@@ -9,7 +11,9 @@ fn track(extra: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_marionette"))
         .args(["track", "synth", "--json", "--frames", "40"])
         .args(extra)
-        .env("XDG_RUNTIME_DIR", std::env::var_os("XDG_RUNTIME_DIR").unwrap_or_else(|| "/tmp".into()))
+        .env_remove("XDG_RUNTIME_DIR")
+        .env_remove("LP_NUM_THREADS")
+        .env_remove("RUST_LOG")
         .output()
         .unwrap()
 }
@@ -21,9 +25,19 @@ fn pinned_tracking_gives_the_same_lines() {
         eprintln!("SKIPPED: no GPU adapter or no opencv-data");
         return;
     }
-    let free = track(&[]);
+    let free = track(&["--no-pin"]);
     assert!(free.status.success(), "{}", String::from_utf8_lossy(&free.stderr));
     assert_eq!(String::from_utf8_lossy(&free.stdout).lines().count(), 40);
+    let default = track(&["-v"]);
+    assert!(default.status.success(), "{}", String::from_utf8_lossy(&default.stderr));
+    assert_eq!(default.stdout, free.stdout);
+    let log = String::from_utf8_lossy(&default.stderr);
+    assert!(!log.contains("XDG_RUNTIME_DIR"), "a driver warning: {log}");
+    let software = marionette_engine::testing::test_gpu().is_some_and(|g| g.report().is_software());
+    if software && marionette_engine::affinity::allowed_cpus().len() > 1 {
+        assert!(log.contains("software adapter: tracker and device pinned to CPU"), "{log}");
+        assert!(log.contains("LP_NUM_THREADS=0"), "{log}");
+    }
     let cpu = marionette_engine::affinity::allowed_cpus()[0].to_string();
     let pinned = track(&["--pin-cpu", &cpu]);
     assert!(pinned.status.success(), "{}", String::from_utf8_lossy(&pinned.stderr));

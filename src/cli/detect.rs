@@ -11,11 +11,14 @@ use marionette_engine::cascade::{self, Cascade, DetectParams, gpu::GpuCascade, s
 use marionette_engine::{Gpu, GpuOptions};
 use marionette_host::source::{SourceOptions, frames, open_source, parse_size};
 
+use super::defaults::Machine;
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Frame sources: images (PNG or JPEG), directories of numbered frames,
-    /// .y4m, .rgb/.raw (with --size), `-` (raw RGB24 on stdin), /dev/videoN,
-    /// `synth[:SCRIPT]`.
+    /// .y4m, video files (.mp4, .mkv, .avi, .mov, ...; through ffmpeg on
+    /// PATH), .rgb/.raw (with --size), `-` (Y4M on stdin, else raw RGB24
+    /// with --size), /dev/videoN, `synth[:SCRIPT]`.
     #[arg(required = true)]
     inputs: Vec<String>,
     /// Frame size of raw streams, WxH.
@@ -65,12 +68,15 @@ pub struct Args {
     #[arg(long)]
     adapter: Option<String>,
     /// Split each detection between one device per listed CPU, e.g. 0,1
-    /// (`SplitCascade`, same faces): faster on a software adapter where
-    /// work handed between cores is slow; sets LP_NUM_THREADS=0 (llvmpipe's
-    /// compute on each device's own thread) unless it is set. Not with the
-    /// skin gate.
-    #[arg(long, value_delimiter = ',')]
+    /// (`SplitCascade`, the same faces). The default on a software adapter
+    /// with several cores, over all of them (docs/performance.md); not with
+    /// the skin gate.
+    #[arg(long, value_delimiter = ',', conflicts_with = "no_split")]
     cpus: Option<Vec<usize>>,
+    /// One device for each detection, even on a software adapter with
+    /// several cores.
+    #[arg(long)]
+    no_split: bool,
     /// One JSON line per image or frame: {"image", "frame", "faces": [[x, y, w, h], ...]}.
     #[arg(long)]
     json: bool,
@@ -93,9 +99,15 @@ struct Line<'a> {
 }
 
 impl Args {
-    /// Whether each detection is split between devices (`--cpus`).
-    pub fn splits(&self) -> bool {
-        self.cpus.is_some()
+    /// Whether each detection may be split between devices: asked for with
+    /// `--cpus`, or left to the default.
+    pub fn may_split(&self) -> bool {
+        self.cpus.is_some() || !(self.cpu || self.no_split || self.gated())
+    }
+
+    /// Whether the skin gate is on, which the split does not run.
+    fn gated(&self) -> bool {
+        self.fast || self.min_skin.is_some()
     }
 }
 
@@ -117,12 +129,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         (Some(_), true) => anyhow::bail!("--cpus splits the GPU detection; it does not go with --cpu"),
         (Some(_), false) if gate.is_some() => anyhow::bail!("--cpus does not go with the skin gate (--fast or --min-skin)"),
         (Some(cpus), false) => Detector::Split(SplitCascade::new(&options, &c, cpus)?),
-        (None, false) => {
-            let gpu = Gpu::with_options(&options)?;
-            let mut gc = GpuCascade::new(&gpu, &c)?;
-            gc.set_skin_gate(&gpu, gate)?;
-            Detector::Gpu(gpu, gc)
-        }
+        (None, false) => match default_split(&args, &options)? {
+            Some(cpus) => Detector::Split(SplitCascade::new(&options, &c, &cpus)?),
+            None => {
+                let gpu = Gpu::with_options(&options)?;
+                let mut gc = GpuCascade::new(&gpu, &c)?;
+                gc.set_skin_gate(&gpu, gate)?;
+                Detector::Gpu(gpu, gc)
+            }
+        },
         (None, true) => Detector::Cpu,
     };
     let options = SourceOptions { size: args.size.as_deref().map(parse_size).transpose()?, fps: args.fps };
@@ -173,6 +188,33 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+/// The CPUs to split each detection between when no flag says: all of them
+/// on a software adapter with several cores, else none (one device).
+fn default_split(args: &Args, options: &GpuOptions) -> anyhow::Result<Option<Vec<usize>>> {
+    if !args.may_split() {
+        tracing::info!("one device: {}", if args.no_split { "--no-split" } else { "the skin gate runs on one device" });
+        return Ok(None);
+    }
+    let machine = Machine::probe(options)?;
+    if machine.software_multicore() {
+        tracing::info!(
+            "{} is a software adapter and this process may use CPUs {:?}: each detection is split between one device per CPU (LP_NUM_THREADS={}); --no-split for one device",
+            machine.adapter,
+            machine.cpus,
+            Machine::lp_threads()
+        );
+        Ok(Some(machine.cpus))
+    } else {
+        tracing::info!(
+            "one device on {} ({}, {} CPU(s))",
+            machine.adapter,
+            if machine.software { "software" } else { "hardware" },
+            machine.cpus.len()
+        );
+        Ok(None)
+    }
 }
 
 /// `X,Y,W,H` -> a rect.

@@ -2,11 +2,13 @@
 
 mod bench;
 mod bench_track;
+mod defaults;
 mod detect;
 mod eval;
 mod info;
 mod synth;
 mod probe;
+mod progress;
 pub mod source;
 mod skin;
 mod track;
@@ -26,20 +28,28 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Print the GPU adapter (name, backend, device type) and its key limits.
+    #[command(after_help = "Example:\n  marionette info\n  WGPU_ADAPTER_NAME=llvmpipe marionette info --json")]
     Info(info::Args),
     /// Detect faces (or any OpenCV cascade's objects) in images, as OpenCV's detectMultiScale.
+    #[command(after_help = "Examples:\n  marionette detect synth --frames 1\n  marionette detect photo.jpg --json\n  marionette detect clip.mp4 --frames 30 --json")]
     Detect(detect::Args),
     /// Score a track against a truth file: centre errors, tracked share, identity swaps.
+    #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --frames 150\n  marionette track clip.y4m --json > track.jsonl\n  marionette eval truth.jsonl track.jsonl")]
     Eval(eval::Args),
     /// Write the skin mask of an image (YCrCb box, 3x3 open+close; --raw: box only).
+    #[command(after_help = "Example:\n  marionette skin photo.jpg -o mask.png")]
     Skin(skin::Args),
     /// Per-stage milliseconds and frames per second at 640x480, 1280x720, 1920x1080.
+    #[command(after_help = "Examples:\n  marionette bench --tracking --sizes 640x480\n  marionette bench --stages haar --sizes 640x480 --frames 20")]
     Bench(bench::Args),
     /// Render the synthetic performer: Y4M video, truth JSON lines, IMU log.
+    #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --script wave --background cluttered")]
     Synth(synth::Args),
     /// Open a frame source and report its size, rate and frame count (--y4m converts it).
+    #[command(after_help = "Examples:\n  marionette probe clip.mp4\n  marionette probe synth --max-frames 30 --y4m clip.y4m")]
     Probe(probe::Args),
     /// Track the head and both hands (the main job); --calib adds {W} and the marionette control space.
+    #[command(after_help = "Examples:\n  marionette track --json --frames 3\n  marionette track clip.mp4 --json --calib calib.toml\n  ffmpeg -i clip.mkv -f yuv4mpegpipe - | marionette track - --json")]
     Track(track::Args),
 }
 
@@ -56,29 +66,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
-/// Driver settings that must be in the environment before a device is
-/// made, for commands that want them; call it first in `main`, before any
-/// thread exists. `detect --cpus` runs llvmpipe's compute inline on each
-/// device's own thread (`LP_NUM_THREADS=0`, unless the variable is set):
-/// each split worker's device is confined to one core, where llvmpipe's
-/// worker threads only add hand-offs. On the README's 2-core machine, in
-/// 13 alternating pairs, the split took 0.86 of its time at 1280x720
-/// (median; faster in all 13) and 0.95 at 640x480 (faster in 9); one
-/// device on one core gained nothing. Other drivers ignore the variable.
-pub fn prepare_env(cli: &Cli) {
-    let split = matches!(&cli.command, Command::Detect(a) if a.splits());
-    if split && std::env::var_os("LP_NUM_THREADS").is_none() {
-        set_env("LP_NUM_THREADS", "0");
-    }
-}
-
-#[expect(unsafe_code, reason = "std::env::set_var: sound while the process has one thread, which prepare_env's caller ensures")]
-fn set_env(key: &str, value: &str) {
-    // SAFETY: called from `main` before any thread is spawned (the only
-    // caller is prepare_env, whose contract says so), so nothing reads the
-    // environment meanwhile.
-    unsafe { std::env::set_var(key, value) };
-}
+pub use defaults::prepare_env;
 
 pub fn init_logging(verbose: u8) {
     let default = match verbose {
@@ -88,7 +76,8 @@ pub fn init_logging(verbose: u8) {
     };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_ansi(ansi).with_writer(std::io::stderr).try_init();
 }
 
 /// The error and its causes on one line.

@@ -122,7 +122,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         )),
         None => None,
     };
-    let bar = indicatif::ProgressBar::new(n);
+    let bar = super::progress::frames_bar(Some(n), false);
     let start = std::time::Instant::now();
     for i in 0..n {
         let (frame, line) = perf.render(i)?;

@@ -8,18 +8,18 @@ use std::io::Write;
 use std::time::Instant;
 
 use anyhow::Context;
-use marionette_host::imu::gravity::{GravityConfig, GravityFilter};
-use marionette_host::imu::ImuSpec;
-use marionette_host::pipeline::{LiveImu, Pipeline, Projection, Tilt};
-use marionette_host::source::{SourceOptions, frames, open_source, parse_size};
-use marionette_host::track::faces;
-use marionette_host::track::perception::{CpuPerception, FaceFinder, GpuPerception, SkinBlobFaces};
-use marionette_host::track::tracker::{Perception, Tracker, TrackerConfig};
+use marionette_host::embed::Pipeline;
+use marionette_host::Frame;
+use marionette_host::source::{FrameSource, ReadAhead, SourceOptions, open_source, parse_size};
+
+use super::defaults::Machine;
+use super::progress;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// Frame source: image, directory, .y4m, `-` (raw RGB24 on stdin),
-    /// /dev/videoN, or `synth[:SCRIPT]`. Default: /dev/video0 if attached
+    /// Frame source: image, directory, .y4m, a video file (.mp4, .mkv, ...;
+    /// through ffmpeg on PATH), `-` (Y4M on stdin, else raw RGB24 with
+    /// --size), /dev/videoN, or `synth[:SCRIPT]`. Default: /dev/video0 if attached
     /// (built with `--features camera`), else the synthetic performer.
     source: Option<String>,
     /// Frame size of a raw stdin stream, WxH.
@@ -51,11 +51,68 @@ pub struct Args {
     /// Haar cascade (the fallback when no cascade file is installed).
     #[arg(long)]
     skin_faces: bool,
-    /// Run on this CPU core only, the GPU device's threads too (a software
-    /// adapter on a machine whose cores hand work over slowly; see the
-    /// README's "One core or two"). Like `taskset -c N`.
-    #[arg(long)]
+    /// Run the tracker and its device on this CPU core only, and decode on
+    /// the others. The default on a software adapter with several cores
+    /// pins to the first allowed core (docs/performance.md).
+    #[arg(long, conflicts_with = "no_pin")]
     pin_cpu: Option<usize>,
+    /// Never pin: the tracker and the device's threads run on any core.
+    #[arg(long)]
+    no_pin: bool,
+}
+
+impl Args {
+    /// Whether the tracker may be pinned to one core: asked for with
+    /// `--pin-cpu`, or left to the default.
+    pub fn may_pin(&self) -> bool {
+        self.pin_cpu.is_some() || !(self.cpu || self.no_pin)
+    }
+}
+
+/// Where the tracker and the decoder run.
+#[derive(Debug, Default)]
+struct Placement {
+    /// The core the tracker and its device are pinned to.
+    tracker: Option<usize>,
+    /// Whether frames are decoded on a thread of their own, and its core.
+    decoder: Option<Option<usize>>,
+}
+
+/// The placement no flag says (see `super::defaults`): on a software
+/// adapter with several cores, the tracker and its device on the first
+/// core and decoding on the second; elsewhere decoding on a thread of its
+/// own wherever there is a second core. A live camera is read as its
+/// frames come, on the tracker's thread.
+fn placement(args: &Args, live: bool) -> anyhow::Result<Placement> {
+    let cpus = marionette_engine::affinity::allowed_cpus();
+    let decoder_core = |tracker: usize| cpus.iter().copied().find(|&c| c != tracker);
+    let threaded = !live && cpus.len() > 1;
+    if let Some(core) = args.pin_cpu {
+        tracing::info!("tracker pinned to CPU {core} (--pin-cpu)");
+        return Ok(Placement { tracker: Some(core), decoder: threaded.then(|| decoder_core(core)) });
+    }
+    if args.cpu || args.no_pin {
+        return Ok(Placement { tracker: None, decoder: threaded.then_some(None) });
+    }
+    let machine = Machine::probe(&marionette_engine::GpuOptions::default())?;
+    if machine.software_multicore() {
+        let core = machine.cpus[0];
+        let decoder = threaded.then(|| decoder_core(core));
+        tracing::info!(
+            "{} is a software adapter: tracker and device pinned to CPU {core}, decoding on {} (LP_NUM_THREADS={}); --no-pin to leave them free",
+            machine.adapter,
+            decoder.flatten().map_or_else(|| "the same thread".to_owned(), |c| format!("CPU {c}")),
+            Machine::lp_threads()
+        );
+        return Ok(Placement { tracker: Some(core), decoder });
+    }
+    tracing::info!(
+        "{} ({}): no pinning; decoding on {}",
+        machine.adapter,
+        if machine.software { "software, one core" } else { "hardware" },
+        if threaded { "a thread of its own" } else { "the tracker's thread" }
+    );
+    Ok(Placement { tracker: None, decoder: threaded.then_some(None) })
 }
 
 fn default_source() -> String {
@@ -66,99 +123,96 @@ fn default_source() -> String {
     }
 }
 
-fn face_finder(args: &Args) -> anyhow::Result<Box<dyn FaceFinder>> {
-    if args.skin_faces {
-        return Ok(Box::new(SkinBlobFaces));
-    }
-    Ok(faces::face_finder(args.cascade.as_deref())?)
-}
-
 pub fn run(args: Args) -> anyhow::Result<()> {
     let spec = args.source.clone().unwrap_or_else(default_source);
     let options = SourceOptions { size: args.size.as_deref().map(parse_size).transpose()?, fps: args.fps };
-    let mut source = open_source(&spec, &options)?;
-    let (w, h) = (source.width(), source.height());
-    let projection = match &args.calib {
-        None => None,
-        Some(path) => {
-            let calibration = marionette_calib::Calibration::load(path)?;
-            let tilt = match &args.imu {
-                None => Tilt::Fixed,
-                Some(imu) => {
-                    let spec = marionette_host::imu::serial::parse_spec(imu)?;
-                    let mut src = marionette_host::imu::serial::ImuSource::open(&spec, Instant::now())?;
-                    match spec {
-                        // A log arrives whole, on the video's clock: filter it
-                        // once and look up each frame's time.
-                        ImuSpec::Log(_) => {
-                            let samples = src.drain()?;
-                            let filter = GravityFilter::from_log(&samples, GravityConfig::default(), calibration.camera_from_imu)?;
-                            Tilt::Gravity(Box::new(filter))
-                        }
-                        // A port streams: each frame takes what has arrived.
-                        ImuSpec::Serial(_) => {
-                            let filter = GravityFilter::new(GravityConfig::default(), calibration.camera_from_imu)?;
-                            Tilt::Live(Box::new(LiveImu::new(src, filter)))
-                        }
-                    }
-                }
-            };
-            Some(Projection::new(calibration, tilt))
-        }
+    let live = spec.starts_with("/dev/video");
+    let place = placement(&args, live)?;
+    let mut source: Box<dyn FrameSource> = match place.decoder {
+        Some(core) => Box::new(ReadAhead::spawn(&spec, &options, core)?),
+        None => open_source(&spec, &options)?,
     };
-    let tracker = Tracker::new(w, h, TrackerConfig::default());
+    let (w, h) = (source.width(), source.height());
+    let mut builder = Pipeline::builder().skin_faces(args.skin_faces);
+    if let Some(path) = &args.calib {
+        builder = builder.calibration_file(path);
+    }
+    if let Some(imu) = &args.imu {
+        builder = builder.imu(imu);
+    }
+    if let Some(cascade) = &args.cascade {
+        builder = builder.cascade(cascade);
+    }
     // Pinned before the device is made: its driver threads inherit it.
-    if let Some(cpu) = args.pin_cpu {
+    if let Some(cpu) = place.tracker {
         marionette_engine::affinity::pin_current_thread(cpu)?;
     }
-    if args.cpu {
-        let p = CpuPerception::new(face_finder(&args)?);
-        drive(Pipeline { tracker, perception: p, projection }, &mut *source, &args, &spec)
+    let pipeline = if args.cpu {
+        builder.build_cpu(w, h)?
     } else {
-        let gpu = marionette_engine::Gpu::new()?;
-        let p = GpuPerception::new(&gpu, w, h, face_finder(&args)?)?;
-        drive(Pipeline { tracker, perception: p, projection }, &mut *source, &args, &spec)
-    }
+        builder.build(&marionette_engine::Gpu::new()?, w, h)?
+    };
+    drive(pipeline, &mut *source, &args, &spec, live)
 }
 
-fn drive<P: Perception>(
-    mut pipeline: Pipeline<P>,
-    source: &mut dyn marionette_host::source::FrameSource,
+fn drive(
+    mut pipeline: Pipeline,
+    source: &mut dyn FrameSource,
     args: &Args,
     spec: &str,
+    live: bool,
 ) -> anyhow::Result<()> {
     let stdout = std::io::stdout();
     let mut out = std::io::BufWriter::new(stdout.lock());
+    let max = args.frames.unwrap_or(u64::MAX);
+    let bar = progress::frames_bar(source.len_hint().map(|n| n.min(max)), args.json);
     let start = Instant::now();
     let mut n = 0u64;
-    // Files and streams are read one frame ahead so the GPU can start on it;
-    // a live camera is not (that would wait a frame period for the next one).
-    let live = spec.starts_with("/dev/video");
-    let mut frames = frames(source);
-    // A frame read ahead, or the error reading it (reported after the frame
-    // before it is out: nothing is lost).
-    let mut next = if live { None } else { frames.next() };
-    loop {
-        if args.frames.is_some_and(|max| n >= max) {
-            break;
+    // Two frames whose buffers are reused: this one and the one read ahead
+    // (files and streams are read one frame ahead so the GPU can start on
+    // it; a live camera is not, that would wait a frame period).
+    let mut frame = Frame::default();
+    let mut ahead = Frame::default();
+    let mut have = n < max && source.read_into(&mut frame)?;
+    while have {
+        // The error reading the next frame is reported after this frame is
+        // out: nothing is lost.
+        let mut failed = None;
+        let mut have_ahead = false;
+        if !live && n + 1 < max {
+            match source.read_into(&mut ahead) {
+                Ok(b) => have_ahead = b,
+                Err(e) => failed = Some(e),
+            }
         }
-        let Some(frame) = next.take().or_else(|| frames.next()) else { break };
-        let frame = frame?;
-        if !live && args.frames.is_none_or(|max| n + 1 < max) {
-            next = frames.next();
-        }
-        let ahead = next.as_ref().and_then(|r| r.as_ref().ok());
-        let line = pipeline.process_ahead(&frame, ahead).with_context(|| format!("{spec}: frame {}", frame.index))?;
+        let line = pipeline
+            .process_ahead(&frame, have_ahead.then_some(&ahead))
+            .with_context(|| format!("{spec}: frame {}", frame.index))?;
         if args.json {
             serde_json::to_writer(&mut out, &line)?;
             out.write_all(b"\n")?;
         }
         n += 1;
+        bar.inc(1);
+        if let Some(e) = failed {
+            out.flush()?;
+            return Err(e.into());
+        }
+        if live {
+            have = n < max && source.read_into(&mut frame)?;
+        } else {
+            std::mem::swap(&mut frame, &mut ahead);
+            have = have_ahead;
+        }
     }
     out.flush()?;
+    bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
-    if !args.json {
-        eprintln!("{spec}: {n} frames in {secs:.2} s ({:.1} frames/s)", n as f64 / secs.max(1e-9));
+    let summary = format!("{spec}: {n} frames in {secs:.2} s ({:.1} frames/s)", n as f64 / secs.max(1e-9));
+    if args.json {
+        tracing::info!("{summary}");
+    } else {
+        eprintln!("{summary}");
     }
     Ok(())
 }
