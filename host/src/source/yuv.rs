@@ -135,11 +135,18 @@ impl YccToRgb {
         let (out_head, out_tail) = out.split_at_mut((3 * whole).min(out.len()));
         let chroma = cb.chunks_exact(ROW_BLOCK / SX).zip(cr.chunks_exact(ROW_BLOCK / SX));
         for ((ys, o), (cbs, crs)) in y_head.chunks_exact(ROW_BLOCK).zip(out_head.chunks_exact_mut(3 * ROW_BLOCK)).zip(chroma) {
+            // Chroma widened to one sample a pixel first: indexing by k / SX
+            // in the arithmetic below would keep it from vectorising.
+            let (mut cb_px, mut cr_px) = ([0u8; ROW_BLOCK], [0u8; ROW_BLOCK]);
+            for (j, (&u, &v)) in cbs.iter().zip(crs).enumerate() {
+                cb_px[j * SX..j * SX + SX].fill(u);
+                cr_px[j * SX..j * SX + SX].fill(v);
+            }
             let (mut r, mut g, mut b) = ([0u8; ROW_BLOCK], [0u8; ROW_BLOCK], [0u8; ROW_BLOCK]);
             for k in 0..ROW_BLOCK {
                 let l = self.ky * i32::from(ys[k]) + self.y0;
-                let u = i32::from(cbs[k / SX]) - 128;
-                let v = i32::from(crs[k / SX]) - 128;
+                let u = i32::from(cb_px[k]) - 128;
+                let v = i32::from(cr_px[k]) - 128;
                 r[k] = clamp_shift(l + self.k_cr_r * v);
                 g[k] = clamp_shift(l + self.k_cb_g * u + self.k_cr_g * v);
                 b[k] = clamp_shift(l + self.k_cb_b * u);
