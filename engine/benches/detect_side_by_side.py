@@ -19,8 +19,10 @@ Usage:
       [--warmup 3] [--marionette target/release/marionette] FRAME.png...
 
 --cores 1: both on CPU 0 (ours pinned with taskset, OpenCV with one thread
-in this process pinned there). --cores 2: ours as `detect --cpus 0,1` (one
-device per core), OpenCV with two threads, both on CPUs 0 and 1.
+in this process pinned there). --cores 2: ours as a user runs it, with
+default flags (on a software adapter that splits each detection between
+one device per core), plus --flags where given, OpenCV with two threads,
+both on CPUs 0 and 1.
 Needs OpenCV's Python bindings (Debian: python3-opencv; or pip
 opencv-python-headless)."""
 import argparse, json, os, statistics, subprocess, time
@@ -33,6 +35,7 @@ ap.add_argument("--pairs", type=int, default=15)
 ap.add_argument("--warmup", type=int, default=3)
 ap.add_argument("--marionette", default="target/release/marionette")
 ap.add_argument("--cascade", default="/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml")
+ap.add_argument("--flags", default="", help="extra `marionette detect` flags, e.g. --flags=--no-split")
 ap.add_argument("frames", nargs="+")
 a = ap.parse_args()
 
@@ -53,10 +56,9 @@ for path in a.frames:
     gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
     rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB).tobytes()
     cmd = [a.marionette, "detect", "-", "--size", f"{w}x{h}", "--json", "--cascade", a.cascade]
+    cmd += a.flags.split()
     if a.cores == 1:
         cmd = ["taskset", "-c", "0"] + cmd
-    else:
-        cmd += ["--cpus", "0,1"]
     # The child is started before this process pins itself (it would
     # inherit the pin).
     env = dict(os.environ, XDG_RUNTIME_DIR=os.environ.get("XDG_RUNTIME_DIR", "/tmp"))
@@ -87,7 +89,7 @@ for path in a.frames:
     ours.wait()
     os.sched_setaffinity(0, set(range(os.cpu_count() or 1)))
     won = sum(r < 1 for r in ratios)
-    how = "one core (CPU 0)" if a.cores == 1 else "two cores (detect --cpus 0,1; OpenCV 2 threads)"
+    how = "one core (CPU 0)" if a.cores == 1 else f"two cores (detect {a.flags or 'with default flags'}; OpenCV 2 threads)"
     print(f"{w}x{h} {how}, {a.pairs} alternating pairs [{path}]")
     print(f"  marionette {statistics.median(t_ours):.1f} ms/frame, {len(faces_ours)} faces")
     print(f"  opencv {cv2.__version__} {statistics.median(t_cv):.1f} ms/frame, {len(faces_cv)} faces")

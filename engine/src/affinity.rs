@@ -2,7 +2,7 @@
 //! [`crate::cascade::split`] and the CLI's `track --pin-cpu`: a software
 //! adapter's driver threads inherit the affinity of the thread that creates
 //! the device, so a device made on a thread pinned to one core keeps all its
-//! threads there (see the README's "One core or two").
+//! threads there (docs/performance.md, "One core or two").
 
 use crate::GpuError;
 

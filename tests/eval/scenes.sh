@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The tracker's accuracy sweep of the README ("Accuracy" in the tracking
+# The tracker's accuracy sweep of docs/tracking.md ("Accuracy" in the tracking
 # section): 100 synthetic scenes, each rendered by `marionette synth`, tracked
 # by `marionette track --json --cpu` (the CPU twins, identical to the GPU
 # path) and scored by `marionette eval --json`; prints the worst scene of each

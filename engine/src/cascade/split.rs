@@ -7,7 +7,7 @@
 //! on a virtual machine a hand-off between two cores costs tens of
 //! microseconds where one on the same core costs one or two. A detection
 //! makes about a thousand small dispatches (a tiled pass per tile), so on
-//! the 2-core machine of the README it ran faster on one core than on two.
+//! a 2-core virtual machine it ran faster on one core than on two (docs/performance.md).
 //! [`SplitCascade`] keeps both: one worker thread per core, pinned there
 //! before it creates its own device (whose driver threads inherit the pin).
 //! A frame's levels are cut into contiguous chunks of decreasing size

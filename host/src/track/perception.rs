@@ -8,7 +8,7 @@
 //! Two skin masks: the back-projection is gated by the colour box alone
 //! (`SkinParams::raw`, tested inside the back-projection pass where the
 //! width allows), which tracks as well as the cleaned-up mask (the 100
-//! synthetic scenes of the README) and needs no pass of its own; the face finder and the
+//! synthetic scenes of docs/tracking.md) and needs no pass of its own; the face finder and the
 //! colour model read the mask with OpenCV's open/close, made only for the
 //! frames they run on.
 
