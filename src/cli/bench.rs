@@ -340,7 +340,9 @@ fn bench_size(gpu: &Gpu, args: &Args, builders: &[(&str, Builder)], w: u32, h: u
     };
 
     let mut measured_flags = vec![false; ring_len];
+    let bar = super::progress::frames_bar(Some(total as u64), args.json);
     for i in 0..total {
+        bar.inc(1);
         if i == args.warmup {
             start = Instant::now();
         }
@@ -385,6 +387,7 @@ fn bench_size(gpu: &Gpu, args: &Args, builders: &[(&str, Builder)], w: u32, h: u
         finish(slot, measured_flags[s], &mut stage_ms, &mut frame_gpu_ms)?;
     }
     let wall = start.elapsed().as_secs_f64();
+    bar.finish_and_clear();
     gpu.check()?;
 
     // Without timestamps: each stage alone, submitted and waited for.
@@ -551,13 +554,16 @@ mod haar {
         mut raw: impl FnMut() -> anyhow::Result<Vec<cascade::Rect>>,
     ) -> anyhow::Result<(Vec<cascade::Rect>, Vec<f64>)> {
         let (mut faces, mut ms) = (Vec::new(), Vec::with_capacity(args.frames));
+        let bar = crate::cli::progress::frames_bar(Some((args.warmup + args.frames) as u64), args.json);
         for i in 0..args.warmup + args.frames {
+            bar.inc(1);
             let t = Instant::now();
             faces = cascade::group_rectangles(&raw()?, params.min_neighbors, cascade::GROUP_EPS);
             if i >= args.warmup {
                 ms.push(t.elapsed().as_secs_f64() * 1e3);
             }
         }
+        bar.finish_and_clear();
         Ok((faces, ms))
     }
 

@@ -98,12 +98,14 @@ fn time_path(
     frames: &[Frame],
     warmup: usize,
     count: usize,
+    json: bool,
 ) -> anyhow::Result<PathResult> {
     let (w, h) = (frames[0].width, frames[0].height);
     let mut tracker = Tracker::new(w, h, TrackerConfig::default());
     let dt = 1.0 / 30.0;
     let mut ms = Vec::with_capacity(count);
     let (mut all, mut first_ms) = (0, 0.0);
+    let bar = super::progress::frames_bar(Some((warmup + count) as u64), json);
     for k in 0..warmup + count {
         // Forwards then backwards, on a clock that keeps running.
         let at = |k: usize| {
@@ -123,7 +125,9 @@ fn time_path(
             ms.push(elapsed);
             all += usize::from(line.head.is_some() && line.right_hand.is_some() && line.left_hand.is_some());
         }
+        bar.inc(1);
     }
+    bar.finish_and_clear();
     let max_ms = ms.iter().copied().fold(0.0, f64::max);
     let median = super::bench::median(&mut ms);
     Ok(PathResult { path, ms: median, fps: 1e3 / median, max_ms, first_ms, all_parts: all })
@@ -139,10 +143,10 @@ pub fn run(gpu: &Gpu, sizes: &[(u32, u32)], frames: usize, warmup: usize, json: 
         let faces = face_finder(None)?;
         finder_name = faces.name();
         let mut gp = GpuPerception::new(gpu, w, h, faces)?;
-        paths.push(time_path("gpu", &mut gp, &clip, warmup, frames).with_context(|| format!("GPU tracking at {w}x{h}"))?);
+        paths.push(time_path("gpu", &mut gp, &clip, warmup, frames, json).with_context(|| format!("GPU tracking at {w}x{h}"))?);
         let gpu_parts = gp.profile(&clip[played(clip.len(), (warmup + frames).saturating_sub(1))], PROFILE_REPEATS).with_context(|| format!("profiling the GPU parts at {w}x{h}"))?;
         let mut cp = CpuPerception::new(face_finder(None)?);
-        paths.push(time_path("cpu-twins", &mut cp, &clip, warmup, frames).with_context(|| format!("CPU tracking at {w}x{h}"))?);
+        paths.push(time_path("cpu-twins", &mut cp, &clip, warmup, frames, json).with_context(|| format!("CPU tracking at {w}x{h}"))?);
         results.push(SizeResult { width: w, height: h, paths, gpu_parts });
     }
     let r = gpu.report();

@@ -31,25 +31,25 @@ pub enum Command {
     #[command(after_help = "Example:\n  marionette info\n  WGPU_ADAPTER_NAME=llvmpipe marionette info --json")]
     Info(info::Args),
     /// Detect faces (or any OpenCV cascade's objects) in images, as OpenCV's detectMultiScale.
-    #[command(after_help = "Examples:\n  marionette detect synth --frames 1\n  marionette detect photo.jpg --json\n  marionette detect clip.mp4 --frames 30 --json")]
+    #[command(after_help = "Examples:\n  marionette detect synth --frames 1\n  marionette detect feat_multi_face.png --json\n  marionette detect clip.mp4 --frames 30 --json")]
     Detect(detect::Args),
     /// Score a track against a truth file: centre errors, tracked share, identity swaps.
-    #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --frames 150\n  marionette track clip.y4m --json > track.jsonl\n  marionette eval truth.jsonl track.jsonl")]
+    #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --script wave --background cluttered --frames 150\n  marionette track clip.y4m --json > track.jsonl\n  marionette eval truth.jsonl track.jsonl")]
     Eval(eval::Args),
     /// Write the skin mask of an image (YCrCb box, 3x3 open+close; --raw: box only).
-    #[command(after_help = "Example:\n  marionette skin photo.jpg -o mask.png")]
+    #[command(after_help = "Example:\n  marionette skin grace_hopper.png -o mask.png")]
     Skin(skin::Args),
     /// Per-stage milliseconds and frames per second at 640x480, 1280x720, 1920x1080.
     #[command(after_help = "Examples:\n  marionette bench --tracking --sizes 640x480\n  marionette bench --stages haar --sizes 640x480 --frames 20")]
     Bench(bench::Args),
     /// Render the synthetic performer: Y4M video, truth JSON lines, IMU log.
-    #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --script wave --background cluttered")]
+    #[command(after_help = "Examples:\n  marionette synth -o clip.y4m --truth truth.jsonl --script wave --background cluttered --frames 150\n  marionette synth -o clip.y4m --calib rig.toml --frames 30")]
     Synth(synth::Args),
     /// Open a frame source and report its size, rate and frame count (--y4m converts it).
     #[command(after_help = "Examples:\n  marionette probe clip.mp4\n  marionette probe synth --max-frames 30 --y4m clip.y4m")]
     Probe(probe::Args),
     /// Track the head and both hands (the main job); --calib adds {W} and the marionette control space.
-    #[command(after_help = "Examples:\n  marionette track --json --frames 3\n  marionette track clip.mp4 --json --calib calib.toml\n  ffmpeg -i clip.mkv -f yuv4mpegpipe - | marionette track - --json")]
+    #[command(after_help = "Examples:\n  marionette track --json --frames 3\n  marionette track clip.y4m --json --calib rig.toml --frames 1\n  ffmpeg -i clip.mkv -f yuv4mpegpipe - | marionette track - --json")]
     Track(track::Args),
 }
 

@@ -14,8 +14,8 @@ pub fn frames_bar(len: Option<u64>, json_to_stdout: bool) -> ProgressBar {
         return ProgressBar::hidden();
     }
     let (bar, template) = match len {
-        Some(n) => (ProgressBar::new(n), "{bar:32} {pos}/{len} frames  {per_sec:.1}  {eta} left"),
-        None => (ProgressBar::new_spinner(), "{spinner} {pos} frames  {per_sec:.1}"),
+        Some(n) => (ProgressBar::new(n), "{bar:32} {pos}/{len} frames  {per_sec}  {eta} left"),
+        None => (ProgressBar::new_spinner(), "{spinner} {pos} frames  {per_sec}"),
     };
     if let Ok(style) = ProgressStyle::with_template(template) {
         bar.set_style(style);

@@ -23,7 +23,7 @@
 //! (`XCOLORRANGE=FULL`, lossless up to 8-bit rounding) or limited.
 
 use std::fs::File;
-use std::io::{BufRead, BufReader, BufWriter, Read, Write};
+use std::io::{BufRead, BufReader, BufWriter, Read, Seek, Write};
 use std::path::Path;
 
 use super::yuv::{ColorMatrix, ColorRange, RgbToYcc, YccToRgb};
@@ -215,6 +215,9 @@ fn ratio_of(fps: f64) -> Option<(u32, u32)> {
     Some(((fps * 1000.0).round() as u32, 1000))
 }
 
+/// A frame's line without parameters, as this writer and ffmpeg write it.
+const FRAME_LINE: &[u8] = b"FRAME\n";
+
 /// Reads a Y4M stream frame by frame into RGB.
 #[derive(Debug)]
 pub struct Y4mReader<R> {
@@ -227,6 +230,9 @@ pub struct Y4mReader<R> {
     line: Vec<u8>,
     index: u64,
     done: bool,
+    /// Frames in a file whose every frame is a bare `FRAME` line and its
+    /// planes (what ffmpeg and `Y4mWriter` write); `None` otherwise.
+    len: Option<u64>,
 }
 
 impl Y4mReader<BufReader<File>> {
@@ -234,7 +240,16 @@ impl Y4mReader<BufReader<File>> {
     pub fn open(path: &Path, fallback_fps: Option<f64>) -> Result<Self, HostError> {
         let name = path.display().to_string();
         let file = File::open(path).map_err(|e| source_err(&name, io_reason(&e)))?;
-        Self::new(BufReader::with_capacity(1 << 16, file), name, fallback_fps)
+        let size = file.metadata().map(|m| m.len()).ok();
+        let mut reader = Self::new(BufReader::with_capacity(1 << 16, file), name, fallback_fps)?;
+        // The header line is what the reader has consumed so far.
+        let header = reader.reader.stream_position().ok();
+        let frame = reader.header.frame_bytes() as u64 + FRAME_LINE.len() as u64;
+        reader.len = match (size, header) {
+            (Some(size), Some(header)) if size >= header && (size - header).is_multiple_of(frame) => Some((size - header) / frame),
+            _ => None,
+        };
+        Ok(reader)
     }
 }
 
@@ -274,6 +289,7 @@ impl<R: BufRead> Y4mReader<R> {
             line,
             index: 0,
             done: false,
+            len: None,
         })
     }
 
@@ -353,6 +369,9 @@ impl<R: BufRead + std::fmt::Debug> FrameSource for Y4mReader<R> {
     }
     fn fps(&self) -> Option<f64> {
         Some(self.header.fps())
+    }
+    fn len_hint(&self) -> Option<u64> {
+        self.len
     }
 
     fn read_into(&mut self, frame: &mut Frame) -> Result<bool, HostError> {
@@ -582,7 +601,7 @@ impl<W: Write> Y4mWriter<W> {
             }
         }
         self.out
-            .write_all(b"FRAME\n")
+            .write_all(FRAME_LINE)
             .and_then(|()| self.out.write_all(&self.planes))
             .map_err(|e| source_err(what(), io_reason(&e)))?;
         self.frames += 1;

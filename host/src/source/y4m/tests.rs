@@ -307,3 +307,25 @@ fn random_bytes_never_panic() {
         }
     }
 }
+
+/// A file of bare `FRAME` lines knows its length (the progress bar's total);
+/// one whose frames carry parameters, or that is cut short, does not claim one.
+#[test]
+fn file_length_from_its_size() {
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let frames: Vec<Frame> = (0..3).map(|_| blocky(&mut rng, 6, 4)).collect();
+    let bytes = write(&frames, Y4mWriterOptions::default());
+    let dir = std::env::temp_dir().join(format!("marionette-y4m-len-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("three.y4m");
+    std::fs::write(&path, &bytes).unwrap();
+    assert_eq!(Y4mReader::open(&path, None).unwrap().len_hint(), Some(3));
+    std::fs::write(&path, &bytes[..bytes.len() - 1]).unwrap();
+    assert_eq!(Y4mReader::open(&path, None).unwrap().len_hint(), None);
+    let mut b = bytes.clone();
+    let at = b.windows(6).position(|w| w == b"FRAME\n").unwrap();
+    b.splice(at..at + 6, b"FRAME Ixyz\n".iter().copied());
+    std::fs::write(&path, &b).unwrap();
+    assert_eq!(Y4mReader::open(&path, None).unwrap().len_hint(), None);
+    let _ = std::fs::remove_dir_all(&dir);
+}
