@@ -245,15 +245,8 @@ fn video_files_open_through_ffmpeg() {
 
     // A file of random bytes named .mp4 fails on one line, and soon.
     let noise = dir.join("noise.mp4");
-    let mut x = 0x9e37_79b9_u32;
-    let bytes: Vec<u8> = (0..32 * 1024)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 17;
-            x ^= x << 5;
-            x as u8
-        })
-        .collect();
+    // Bytes of no container: a sequence with no signature in it.
+    let bytes: Vec<u8> = (0u32..32 * 1024).map(|i| (i.wrapping_mul(7919) % 251) as u8).collect();
     std::fs::write(&noise, &bytes).unwrap();
     let args = ["probe", noise.to_str().unwrap()];
     let line = one_line_failure(&args, &marionette_timed(&args, &[]));
