@@ -11,6 +11,9 @@ use marionette_engine::cascade::{self, Cascade, DetectParams, gpu::GpuCascade, s
 use marionette_engine::{Gpu, GpuOptions};
 use marionette_host::source::{SourceOptions, frames, open_source, parse_size};
 
+use marionette_host::track::tracker::Rect;
+use marionette_host::track::turn;
+
 use super::defaults::Machine;
 
 #[derive(Debug, clap::Args)]
@@ -77,7 +80,16 @@ pub struct Args {
     /// several cores.
     #[arg(long)]
     no_split: bool,
-    /// One JSON line per image or frame: {"image", "frame", "faces": [[x, y, w, h], ...]}.
+    /// Also search the frame turned by these angles (degrees; positive
+    /// finds faces whose top leans to the image's right), e.g. 10,-10,20,-20:
+    /// faces of tilted heads or a rolled camera, their boxes turned back.
+    /// Turned frames show the cascade more false faces: raise
+    /// --min-neighbors (the tracker's turned searches use 10). Off, the
+    /// faces are OpenCV's.
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    rotations: Option<Vec<f64>>,
+    /// One JSON line per image or frame: {"image", "frame", "faces": [[x, y, w, h], ...]}
+    /// (and "angles", with --rotations).
     #[arg(long)]
     json: bool,
 }
@@ -96,6 +108,9 @@ struct Line<'a> {
     image: &'a str,
     frame: u64,
     faces: &'a [cascade::Rect],
+    /// With `--rotations`: the turn each face was found at, degrees.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    angles: Option<&'a [f64]>,
 }
 
 impl Args {
@@ -151,43 +166,93 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 Some(r) => cascade::search_region(r, 1.0, fw, fh),
                 None => Some([0, 0, fw as i32, fh as i32]),
             };
-            let mut faces = Vec::new();
+            // Each face with the turn it was found at (0: upright) and its
+            // raw candidates (the strength of its group).
+            let mut faces: Vec<(cascade::Rect, f64, usize)> = Vec::new();
             if let Some(region) = region {
                 let whole = region == [0, 0, fw as i32, fh as i32];
                 let (w, h) = (region[2] as u32, region[3] as u32);
                 let rgb: std::borrow::Cow<'_, [u8]> =
                     if whole { (&frame.rgb[..]).into() } else { cascade::crop(&frame.rgb, fw, 3, region)?.into() };
-                let raw = match &mut detector {
-                    Detector::Split(sc) => {
-                        sc.detect_raw_rgb(&rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
+                let at = || format!("{input} frame {}", frame.index);
+                let raw = detector.raw(&c, gate.as_ref(), &rgb, w, h, &params).with_context(at)?;
+                for g in cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS) {
+                    let n = if args.rotations.is_some() { strength(&raw, &g) } else { 0 };
+                    faces.push(([g[0] + region[0], g[1] + region[1], g[2], g[3]], 0.0, n));
+                }
+                let mut turned = Vec::new();
+                for &deg in args.rotations.iter().flatten().filter(|&&d| d != 0.0) {
+                    turn::turn(&rgb, w, h, 3, deg, &mut turned)?;
+                    let raw = detector.raw(&c, gate.as_ref(), &turned, w, h, &params).with_context(at)?;
+                    for g in cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS) {
+                        let n = strength(&raw, &g);
+                        let r = turn::unturn(Rect::new(g[0], g[1], g[2], g[3]), w, h, deg);
+                        let f = [r.x + region[0], r.y + region[1], r.width, r.height];
+                        // One face found at several turns is kept at the
+                        // turn whose group is the strongest.
+                        match faces.iter_mut().find(|(k, _, _)| same_face(k, &f)) {
+                            Some(kept) if kept.2 < n => *kept = (f, deg, n),
+                            Some(_) => {}
+                            None => faces.push((f, deg, n)),
+                        }
                     }
-                    Detector::Gpu(gpu, gc) => {
-                        gc.detect_raw_rgb(gpu, &rgb, w, h, &params).with_context(|| format!("{input} frame {}", frame.index))?
-                    }
-                    Detector::Cpu if let Some(gate) = &gate => cascade::cpu::detect_raw_rgb_gated(&c, &rgb, w, h, &params, gate)
-                        .with_context(|| format!("{input} frame {}", frame.index))?,
-                    Detector::Cpu => {
-                        let mut gray = vec![0u8; (w * h) as usize];
-                        marionette_engine::pyramid::cpu::rgb_to_gray(&rgb, w, h, &mut gray)?;
-                        cascade::cpu::detect_raw(&c, &gray, w, h, &params)
-                            .with_context(|| format!("{input} frame {}", frame.index))?
-                    }
-                };
-                faces = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS);
-                cascade::offset_rects(&mut faces, region);
+                }
             }
-            faces.sort_unstable();
+            faces.sort_unstable_by_key(|f| f.0);
+            let (boxes, angles): (Vec<cascade::Rect>, Vec<f64>) = faces.into_iter().map(|(f, deg, _)| (f, deg)).unzip();
             if args.json {
-                println!("{}", serde_json::to_string(&Line { image: input, frame: frame.index, faces: &faces })?);
+                let angles = args.rotations.is_some().then_some(&angles[..]);
+                println!("{}", serde_json::to_string(&Line { image: input, frame: frame.index, faces: &boxes, angles })?);
             } else {
-                println!("{input} frame {}: {} face(s)", frame.index, faces.len());
-                for f in &faces {
-                    println!("  x {} y {} w {} h {}", f[0], f[1], f[2], f[3]);
+                println!("{input} frame {}: {} face(s)", frame.index, boxes.len());
+                for (f, deg) in boxes.iter().zip(&angles) {
+                    let turned = if *deg == 0.0 { String::new() } else { format!(" (turned {deg} degrees)") };
+                    println!("  x {} y {} w {} h {}{turned}", f[0], f[1], f[2], f[3]);
                 }
             }
         }
     }
     Ok(())
+}
+
+/// How many raw candidates a grouped face stands for (OpenCV's neighbours).
+fn strength(raw: &[cascade::Rect], face: &cascade::Rect) -> usize {
+    raw.iter().filter(|r| cascade::similar(r, face, cascade::GROUP_EPS)).count()
+}
+
+/// Whether two boxes are one face: sizes within a factor 1.5 and each
+/// one's centre inside the other.
+fn same_face(a: &cascade::Rect, b: &cascade::Rect) -> bool {
+    let inside = |p: &cascade::Rect, q: &cascade::Rect| {
+        let (cx, cy) = (2 * p[0] + p[2], 2 * p[1] + p[3]);
+        cx >= 2 * q[0] && cx <= 2 * (q[0] + q[2]) && cy >= 2 * q[1] && cy <= 2 * (q[1] + q[3])
+    };
+    let similar = 2 * a[2].max(b[2]) <= 3 * a[2].min(b[2]);
+    similar && inside(a, b) && inside(b, a)
+}
+
+impl Detector {
+    /// The raw candidates of one image.
+    fn raw(
+        &mut self,
+        c: &Cascade,
+        gate: Option<&cascade::SkinGate>,
+        rgb: &[u8],
+        w: u32,
+        h: u32,
+        params: &DetectParams,
+    ) -> anyhow::Result<Vec<cascade::Rect>> {
+        Ok(match self {
+            Detector::Split(sc) => sc.detect_raw_rgb(rgb, w, h, params)?,
+            Detector::Gpu(gpu, gc) => gc.detect_raw_rgb(gpu, rgb, w, h, params)?,
+            Detector::Cpu if let Some(gate) = gate => cascade::cpu::detect_raw_rgb_gated(c, rgb, w, h, params, gate)?,
+            Detector::Cpu => {
+                let mut gray = vec![0u8; (w * h) as usize];
+                marionette_engine::pyramid::cpu::rgb_to_gray(rgb, w, h, &mut gray)?;
+                cascade::cpu::detect_raw(c, &gray, w, h, params)?
+            }
+        })
+    }
 }
 
 /// The CPUs to split each detection between when no flag says: all of them

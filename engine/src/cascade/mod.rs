@@ -494,7 +494,7 @@ pub fn iou(a: &Rect, b: &Rect) -> f64 {
 }
 
 /// OpenCV's `SimilarRects` predicate.
-fn similar(a: &Rect, b: &Rect, eps: f64) -> bool {
+pub fn similar(a: &Rect, b: &Rect, eps: f64) -> bool {
     let delta = eps * (f64::from(a[2].min(b[2])) + f64::from(a[3].min(b[3]))) * 0.5;
     f64::from((a[0] - b[0]).abs()) <= delta
         && f64::from((a[1] - b[1]).abs()) <= delta

@@ -9,6 +9,10 @@
 //! the engine's skin gate (`cascade::SkinGate`): windows with less than a
 //! quarter of skin are never evaluated, which makes the full-frame search
 //! several times faster on a person in a room.
+//!
+//! A whole-frame search that finds no face upright also tries the frame
+//! turned by the next of [`HaarFaces::turns`] ([`super::turn`]), so that a
+//! tilted head or a rolled camera is found within a few frames.
 
 use std::path::Path;
 
@@ -31,14 +35,37 @@ pub struct HaarFaces {
     /// The skin gate of the cascade: least share of skin in a window
     /// (0 = off).
     pub gate: f64,
+    /// Turns (degrees) a whole-frame search tries when none finds a face
+    /// upright; empty: upright only.
+    pub turns: Vec<f64>,
+    /// minNeighbors of the turned searches: a turned frame shows the
+    /// cascade more false faces (on shared photos turned by OpenCV, 3
+    /// neighbours kept boxes on collars and shoulders that 10 dropped).
+    pub turned_min_neighbors: u32,
     gray: Vec<u8>,
     skin: Vec<u8>,
+    turned_gray: Vec<u8>,
+    turned_skin: Vec<u8>,
+    /// The turn the next whole-frame search tries.
+    next_turn: usize,
 }
 
 impl HaarFaces {
     pub fn new(cascade: Cascade) -> Self {
         let params = DetectParams { min_size: (24, 24), ..DetectParams::default() };
-        Self { cascade, params, min_skin: 0.25, gate: cascade::FAST_MIN_SKIN, gray: Vec::new(), skin: Vec::new() }
+        Self {
+            cascade,
+            params,
+            min_skin: 0.25,
+            gate: cascade::FAST_MIN_SKIN,
+            turns: super::turn::DEFAULT_TURNS.to_vec(),
+            turned_min_neighbors: 10,
+            gray: Vec::new(),
+            skin: Vec::new(),
+            turned_gray: Vec::new(),
+            turned_skin: Vec::new(),
+            next_turn: 0,
+        }
     }
 
     /// The cascade at `explicit`, else `$MARIONETTE_CASCADE`, else the
@@ -100,28 +127,67 @@ impl FaceFinder for HaarFaces {
         if aw < win_w || ah < win_h {
             return Ok(Vec::new());
         }
-        let found = if self.gate > 0.0 && skin.len() == w as usize * h as usize {
+        let gated = self.gate > 0.0 && skin.len() == w as usize * h as usize;
+        if gated {
             self.skin.clear();
             for y in area.y..area.y + area.height {
                 let row = y as usize * w as usize + area.x as usize;
                 let px = skin.get(row..row + aw as usize).ok_or_else(|| HostError::Invalid("skin mask smaller than the frame".into()))?;
                 self.skin.extend_from_slice(px);
             }
-            let integral = marionette_engine::skin::cpu::byte_integral(&self.skin, aw, ah);
+        }
+        let upright = self.detect(&self.gray, &self.skin, aw, ah, gated, self.params.min_neighbors)?;
+        let mut faces = self.keep(&upright, area, skin, w, h, 0.0);
+        // One turn a search, round the list: a tilted face is found within
+        // as many frames as there are turns, and a frame with no face at
+        // all costs two searches, not one per turn.
+        if faces.is_empty() && roi.is_none() && !self.turns.is_empty() {
+            let deg = self.turns[self.next_turn % self.turns.len()];
+            self.next_turn = (self.next_turn + 1) % self.turns.len();
+            let mut g = std::mem::take(&mut self.turned_gray);
+            let mut m = std::mem::take(&mut self.turned_skin);
+            super::turn::turn(&self.gray, aw, ah, 1, deg, &mut g)?;
+            if gated {
+                super::turn::turn(&self.skin, aw, ah, 1, deg, &mut m)?;
+            }
+            let found = self.detect(&g, &m, aw, ah, gated, self.turned_min_neighbors.max(self.params.min_neighbors));
+            (self.turned_gray, self.turned_skin) = (g, m);
+            faces = self.keep(&found?, area, skin, w, h, deg);
+            if !faces.is_empty() {
+                tracing::debug!(deg, "face found in the frame turned");
+                self.next_turn = 0;
+            }
+        }
+        faces.sort_by_key(|(r, _)| std::cmp::Reverse(r.width * r.height));
+        tracing::debug!(?area, kept = faces.len(), "Haar faces");
+        Ok(faces.into_iter().map(|(r, _)| r).collect())
+    }
+}
+
+impl HaarFaces {
+    /// The cascade's faces on a gray area (and its skin mask, gated), with
+    /// `min_neighbors` for the grouping.
+    fn detect(&self, gray: &[u8], skin: &[u8], aw: u32, ah: u32, gated: bool, min_neighbors: u32) -> Result<Vec<cascade::Rect>, HostError> {
+        let params = DetectParams { min_neighbors, ..self.params };
+        Ok(if gated {
+            let integral = marionette_engine::skin::cpu::byte_integral(skin, aw, ah);
             let min_256 = cascade::SkinGate::new(self.gate)?.min_256();
             let counts = cascade::cpu::SkinCounts { integral: &integral, width: aw, min_256 };
-            cascade::cpu::detect_gated(&self.cascade, &self.gray, aw, ah, &self.params, &counts)?
+            cascade::cpu::detect_gated(&self.cascade, gray, aw, ah, &params, &counts)?
         } else {
-            cascade::cpu::detect(&self.cascade, &self.gray, aw, ah, &self.params)?
-        };
-        let mut faces: Vec<(Rect, f64)> = found
+            cascade::cpu::detect(&self.cascade, gray, aw, ah, &params)?
+        })
+    }
+
+    /// Boxes found in the area turned by `deg`, in frame coordinates, with
+    /// enough skin in their middle.
+    fn keep(&self, found: &[cascade::Rect], area: Rect, skin: &[u8], w: u32, h: u32, deg: f64) -> Vec<(Rect, f64)> {
+        found
             .iter()
-            .map(|f| Rect::new(f[0] + area.x, f[1] + area.y, f[2], f[3]))
+            .map(|f| super::turn::unturn(Rect::new(f[0], f[1], f[2], f[3]), area.width as u32, area.height as u32, deg))
+            .map(|r| Rect::new(r.x + area.x, r.y + area.y, r.width, r.height))
             .map(|r| (r, Self::skin_share(skin, w, h, &r)))
             .filter(|(_, s)| *s >= self.min_skin)
-            .collect();
-        faces.sort_by_key(|(r, _)| std::cmp::Reverse(r.width * r.height));
-        tracing::debug!(?area, candidates = found.len(), kept = faces.len(), "Haar faces");
-        Ok(faces.into_iter().map(|(r, _)| r).collect())
+            .collect()
     }
 }

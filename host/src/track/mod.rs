@@ -7,6 +7,7 @@ pub mod kalman;
 pub mod output;
 pub mod perception;
 pub mod tracker;
+pub mod turn;
 
 pub use kalman::{Kalman, KalmanTuning};
 pub use output::{Part, PartBox, PartState, TrackLine, WorldPoints};
