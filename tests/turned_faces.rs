@@ -133,3 +133,48 @@ fn the_tracker_finds_a_turned_face_within_a_few_frames() {
     let (x, y) = (head["x"].as_f64().unwrap(), head["y"].as_f64().unwrap());
     assert!(((x - ex).powi(2) + (y - ey).powi(2)).sqrt() < 0.25 * ew, "head at ({x:.0}, {y:.0}), face at ({ex:.0}, {ey:.0})");
 }
+
+/// With an IMU, the search starts turned by the camera's roll: a photo
+/// turned as a camera rolled by 20 degrees shows it (the IMU log and the
+/// calibration are the synthetic performer's for that roll) has its face
+/// found in the first frame, where it is; without the IMU, not there.
+#[test]
+fn the_imu_roll_turns_the_search_upright() {
+    let Some(images) = ready() else { return };
+    let dir = scratch("imu");
+    let photo = images.join(PHOTOS[0]);
+    let frames = dir.join("frames");
+    std::fs::create_dir_all(&frames).unwrap();
+    // A camera rolled by +20 degrees shows the world turned the way
+    // OpenCV's +20 turns it.
+    let m = cv_turn(&photo, 20.0, &frames.join("f0.png"));
+    for k in 1..4 {
+        std::fs::copy(frames.join("f0.png"), frames.join(format!("f{k}.png"))).unwrap();
+    }
+    let (calib, imu) = (dir.join("roll.toml"), dir.join("roll.csv"));
+    let synth = Command::new(env!("CARGO_BIN_EXE_marionette"))
+        .args(["synth", "--size", "512x512", "--roll-deg", "20", "--frames", "4", "-o"])
+        .arg(dir.join("roll.y4m"))
+        .arg("--calib")
+        .arg(&calib)
+        .arg("--imu")
+        .arg(&imu)
+        .output()
+        .unwrap();
+    assert!(synth.status.success(), "{}", String::from_utf8_lossy(&synth.stderr));
+    let (ex, ey, ew) = expected(&photo, &m);
+    let track = |extra: &[&std::ffi::OsStr]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_marionette")).arg("track").arg(&frames).arg("--json").args(extra).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect::<Vec<serde_json::Value>>()
+    };
+    // Without the IMU the first frame's upright search finds nothing (the
+    // face is found a frame or more later, at a turn).
+    let without = track(&[]);
+    assert!(without[0]["head"].is_null(), "found upright: {}", without[0]);
+    let with_imu = track(&["--calib".as_ref(), calib.as_os_str(), "--imu".as_ref(), imu.as_os_str()]);
+    let head = &with_imu[0]["head"];
+    assert!(!head.is_null(), "no face in the first frame: {}", with_imu[0]);
+    let (x, y) = (head["x"].as_f64().unwrap(), head["y"].as_f64().unwrap());
+    assert!(((x - ex).powi(2) + (y - ey).powi(2)).sqrt() < 0.25 * ew, "head at ({x:.0}, {y:.0}), face at ({ex:.0}, {ey:.0})");
+}

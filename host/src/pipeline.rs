@@ -77,6 +77,19 @@ impl Projection {
         Self { distance: calibration.person_distance_m, calibration, tilt }
     }
 
+    /// The camera's roll (radians) at time `t`, where the IMU or the
+    /// calibration file gives one.
+    pub fn roll(&mut self, t: f64) -> Option<f64> {
+        match &mut self.tilt {
+            Tilt::Fixed => self.calibration.file_tilt.map(|(_, roll)| roll),
+            Tilt::Gravity(g) => g.at(t).map(|e| e.roll),
+            Tilt::Live(live) => {
+                live.poll();
+                live.filter.latest().map(|e| e.roll)
+            }
+        }
+    }
+
     /// The camera pose at time `t`, or `None` while the distance is unknown.
     pub fn pose(&mut self, t: f64, head: Option<&PartBox>) -> Result<Option<CameraPose>, HostError> {
         let estimate = match &mut self.tilt {
@@ -131,6 +144,11 @@ impl<P: Perception> Pipeline<P> {
     /// while this one is tracked (a file or stream read ahead; a live camera
     /// should not wait for its next frame).
     pub fn process_ahead(&mut self, frame: &Frame, next: Option<&Frame>) -> Result<TrackLine, HostError> {
+        // A camera rolled by r shows the upright world turned by -r: the
+        // face search turns it back.
+        if let Some(p) = self.projection.as_mut() {
+            self.perception.set_upright(p.roll(frame.timestamp).map(|r| -r.to_degrees()));
+        }
         let mut line = self.tracker.step_ahead(&mut self.perception, frame, next)?;
         if let Some(p) = self.projection.as_mut() {
             p.apply(&mut line)?;

@@ -10,9 +10,11 @@
 //! quarter of skin are never evaluated, which makes the full-frame search
 //! several times faster on a person in a room.
 //!
-//! A whole-frame search that finds no face upright also tries the frame
-//! turned by the next of [`HaarFaces::turns`] ([`super::turn`]), so that a
-//! tilted head or a rolled camera is found within a few frames.
+//! Where an IMU gives the camera's roll, every search runs on the frame
+//! turned upright ([`FaceFinder::set_upright`]). A whole-frame search that
+//! finds no face that way also tries the frame turned by the next of
+//! [`HaarFaces::turns`] ([`super::turn`]), so that a tilted head or a
+//! rolled camera is found within a few frames.
 
 use std::path::Path;
 
@@ -48,6 +50,9 @@ pub struct HaarFaces {
     turned_skin: Vec<u8>,
     /// The turn the next whole-frame search tries.
     next_turn: usize,
+    /// The turn that makes the world's upright upright in the frame (the
+    /// camera's roll, from an IMU): every search starts there.
+    upright: Option<f64>,
 }
 
 impl HaarFaces {
@@ -65,6 +70,7 @@ impl HaarFaces {
             turned_gray: Vec::new(),
             turned_skin: Vec::new(),
             next_turn: 0,
+            upright: None,
         }
     }
 
@@ -109,6 +115,10 @@ impl FaceFinder for HaarFaces {
         "haar"
     }
 
+    fn set_upright(&mut self, turn: Option<f64>) {
+        self.upright = turn;
+    }
+
     fn find(&mut self, frame: &Frame, skin: &[u8], roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
         let (w, h) = (frame.width, frame.height);
         let area = roi.unwrap_or(Rect::new(0, 0, w as i32, h as i32)).clip(w, h);
@@ -136,22 +146,22 @@ impl FaceFinder for HaarFaces {
                 self.skin.extend_from_slice(px);
             }
         }
-        let upright = self.detect(&self.gray, &self.skin, aw, ah, gated, self.params.min_neighbors)?;
-        let mut faces = self.keep(&upright, area, skin, w, h, 0.0);
+        // Upright, or turned upright where the camera's roll is known (a
+        // turn under a degree would change nothing but OpenCV parity).
+        let first = self.upright.filter(|t| t.abs() >= 1.0).unwrap_or(0.0);
+        let found = if first == 0.0 {
+            self.detect(&self.gray, &self.skin, aw, ah, gated, self.params.min_neighbors)
+        } else {
+            self.turned(first, aw, ah, gated, self.params.min_neighbors)
+        };
+        let mut faces = self.keep(&found?, area, skin, w, h, first);
         // One turn a search, round the list: a tilted face is found within
         // as many frames as there are turns, and a frame with no face at
         // all costs two searches, not one per turn.
         if faces.is_empty() && roi.is_none() && !self.turns.is_empty() {
             let deg = self.turns[self.next_turn % self.turns.len()];
             self.next_turn = (self.next_turn + 1) % self.turns.len();
-            let mut g = std::mem::take(&mut self.turned_gray);
-            let mut m = std::mem::take(&mut self.turned_skin);
-            super::turn::turn(&self.gray, aw, ah, 1, deg, &mut g)?;
-            if gated {
-                super::turn::turn(&self.skin, aw, ah, 1, deg, &mut m)?;
-            }
-            let found = self.detect(&g, &m, aw, ah, gated, self.turned_min_neighbors.max(self.params.min_neighbors));
-            (self.turned_gray, self.turned_skin) = (g, m);
+            let found = self.turned(deg, aw, ah, gated, self.turned_min_neighbors.max(self.params.min_neighbors));
             faces = self.keep(&found?, area, skin, w, h, deg);
             if !faces.is_empty() {
                 tracing::debug!(deg, "face found in the frame turned");
@@ -165,6 +175,19 @@ impl FaceFinder for HaarFaces {
 }
 
 impl HaarFaces {
+    /// The cascade's faces on the area turned by `deg`.
+    fn turned(&mut self, deg: f64, aw: u32, ah: u32, gated: bool, min_neighbors: u32) -> Result<Vec<cascade::Rect>, HostError> {
+        let mut g = std::mem::take(&mut self.turned_gray);
+        let mut m = std::mem::take(&mut self.turned_skin);
+        super::turn::turn(&self.gray, aw, ah, 1, deg, &mut g)?;
+        if gated {
+            super::turn::turn(&self.skin, aw, ah, 1, deg, &mut m)?;
+        }
+        let found = self.detect(&g, &m, aw, ah, gated, min_neighbors);
+        (self.turned_gray, self.turned_skin) = (g, m);
+        found
+    }
+
     /// The cascade's faces on a gray area (and its skin mask, gated), with
     /// `min_neighbors` for the grouping.
     fn detect(&self, gray: &[u8], skin: &[u8], aw: u32, ah: u32, gated: bool, min_neighbors: u32) -> Result<Vec<cascade::Rect>, HostError> {

@@ -29,6 +29,11 @@ pub const GRID_THRESHOLD: u8 = 32;
 /// Finds faces in a frame: the Haar cascade, or a fallback.
 pub trait FaceFinder: std::fmt::Debug {
     fn find(&mut self, frame: &Frame, skin: &[u8], roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
+    /// The turn (degrees, as [`super::turn::turn`]) that makes a person
+    /// standing upright in the world upright in the frame, where the
+    /// camera's roll is known (an IMU); `None` where it is not. Finders that
+    /// cannot turn ignore it.
+    fn set_upright(&mut self, _turn: Option<f64>) {}
     /// A short name for reports ("haar", "skin-blob").
     fn name(&self) -> &'static str;
 }
@@ -129,6 +134,10 @@ impl Perception for CpuPerception {
         self.skin = None;
         self.frame = Some(frame.clone());
         Ok(())
+    }
+
+    fn set_upright(&mut self, turn: Option<f64>) {
+        self.faces.set_upright(turn);
     }
 
     fn faces(&mut self, _frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
@@ -428,6 +437,10 @@ impl Perception for GpuPerception {
             return Ok(());
         }
         self.upload(self.current, frame)
+    }
+
+    fn set_upright(&mut self, turn: Option<f64>) {
+        self.faces.set_upright(turn);
     }
 
     fn faces(&mut self, frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {

@@ -81,6 +81,9 @@ pub trait Perception {
     /// perception need not keep a copy of its pixels), optionally only
     /// inside `roi`.
     fn faces(&mut self, frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
+    /// Passes the camera's known roll to the face finder
+    /// ([`super::perception::FaceFinder::set_upright`]).
+    fn set_upright(&mut self, _turn: Option<f64>) {}
     /// Learns the hue-saturation model from the face region, masked by skin.
     fn learn(&mut self, face: Rect) -> Result<(), HostError>;
     /// Back-projects the loaded frame and runs the request. `next`, the
