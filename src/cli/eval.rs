@@ -29,17 +29,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     println!("{} truth frames, {} without a track line", s.frames, s.missing_frames);
     println!(
-        "{:<11} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6} {:>10}",
-        "part", "visible", "occl", "mean px", "p95 px", "max px", "tracked", "occl max", "swaps", "reacquire"
+        "{:<11} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>6} {:>10}",
+        "part", "visible", "occl", "acquire", "mean px", "p95 px", "max px", "tracked", "occl max", "swaps", "reacquire"
     );
     let f = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |x| format!("{x:.2}"));
     for (name, p) in &s.parts {
         let re: Vec<String> = p.reacquire_frames.iter().map(|r| r.map_or("never".into(), |n| n.to_string())).collect();
         println!(
-            "{:<11} {:>7} {:>7} {:>8} {:>8} {:>8} {:>7.1}% {:>9} {:>6} {:>10}",
+            "{:<11} {:>7} {:>7} {:>8} {:>8} {:>8} {:>8} {:>7.1}% {:>9} {:>6} {:>10}",
             name,
             p.visible_frames,
             p.occluded_frames,
+            p.acquire_frames.map_or_else(|| "never".to_owned(), |n| n.to_string()),
             f(p.mean_error_px),
             f(p.p95_error_px),
             f(p.max_error_px),

@@ -40,7 +40,7 @@ rm -f "$out/scene.y4m" "$out/scene.truth" "$out/scene.track" "$out/stderr"
 python3 - "$out" <<'PY'
 import glob, json, os, sys
 keys = ["head mean px", "head p95 px", "hand mean px", "hand p95 px", "occluded max px",
-        "re-acquired after (frames)", "identity swaps"]
+        "re-acquired after (frames)", "acquired after (frames)", "identity swaps"]
 worst = {k: (0.0, "-") for k in keys}
 def note(key, value, scene):
     if value is not None and value > worst[key][0]:
@@ -58,6 +58,10 @@ for f in files:
         note("hand p95 px", p["p95_error_px"], scene)
         note("occluded max px", p["occluded_max_error_px"], scene)
         note("re-acquired after (frames)", max(p["reacquire_frames"] or [0]), scene)
+    for name, p in parts.items():
+        # Never acquired counts as the whole clip.
+        acquire = p.get("acquire_frames")
+        note("acquired after (frames)", p["visible_frames"] if acquire is None else acquire, scene)
 print(f"{len(files)} scenes, worst of each:")
 for key, (value, scene) in worst.items():
     print(f"  {key:28} {value:7.2f}  ({scene})")

@@ -5,8 +5,10 @@
 //! occluded): mean and 95th-percentile centre error in pixels, the share of
 //! frames our track reports the part as `tracked`, the share it reports any
 //! estimate, identity swaps (a hand reported nearer the other hand's truth),
-//! the error while the truth says `occluded`, and the frames it took to be
-//! `tracked` again after each occlusion ended.
+//! the error while the truth says `occluded`, the frames it took to be
+//! `tracked` again after each occlusion ended, and the frames it took to be
+//! `tracked` at all: the head from its first visible frame, a hand from its
+//! first visible frame once the face is found (a hand at rest included).
 
 use std::collections::BTreeMap;
 
@@ -37,6 +39,10 @@ pub struct PartScore {
     pub reacquire_frames: Vec<Option<usize>>,
     /// Times a hand's estimate switched to lying nearer the other hand's truth.
     pub identity_swaps: usize,
+    /// Visible frames before the part was first reported `tracked`: the
+    /// head's from its first visible frame, a hand's from its first visible
+    /// frame once our track has the head (`None`: never tracked).
+    pub acquire_frames: Option<usize>,
 }
 
 /// The score of a whole track.
@@ -88,13 +94,26 @@ pub fn score(truth: &[TrackLine], track: &[TrackLine]) -> Score {
         // Frames since an occlusion ended, while not yet re-acquired.
         let mut waiting: Option<usize> = None;
         let mut was_occluded = false;
+        // Visible frames counted towards acquisition, until it happens.
+        let (mut before, mut acquired) = (0usize, false);
+        let mut face_found = part == Part::Head;
         for t in truth {
+            let line = by_frame.get(&t.frame);
+            face_found |= line.is_some_and(|l| l.head.is_some());
             let Some(tb) = t.part(part) else {
                 was_occluded = false;
                 continue;
             };
-            let ours = by_frame.get(&t.frame).and_then(|l| l.part(part).copied());
+            let ours = line.and_then(|l| l.part(part).copied());
             let occluded = tb.state == PartState::Occluded;
+            if !acquired && face_found && !occluded {
+                if ours.is_some_and(|b| b.state == PartState::Tracked) {
+                    acquired = true;
+                    s.acquire_frames = Some(before);
+                } else {
+                    before += 1;
+                }
+            }
             if was_occluded && !occluded {
                 waiting = Some(0);
             }
@@ -224,6 +243,25 @@ mod tests {
         assert_eq!(rh.reacquire_frames, vec![Some(2)]);
         assert_eq!(rh.identity_swaps, 1);
         assert_eq!(s.parts["left_hand"].identity_swaps, 0);
+    }
+
+    /// The head counts from its first visible frame; a hand from the frame
+    /// our track first has the head, at rest or not; never is `None`.
+    #[test]
+    fn frames_until_acquisition() {
+        use PartState::{Predicted as P, Tracked as T};
+        let truth: Vec<_> = (0..12).map(|i| line(i, b(100.0, 50.0, T), b(50.0, 200.0, T), b(150.0, 200.0, T))).collect();
+        let track: Vec<_> = (0..12u64)
+            .map(|i| {
+                let head = if i >= 3 { b(100.0, 50.0, if i == 3 { P } else { T }) } else { None };
+                let rh = if i >= 7 { b(50.0, 200.0, T) } else { None };
+                line(i, head, rh, None)
+            })
+            .collect();
+        let s = score(&truth, &track);
+        assert_eq!(s.parts["head"].acquire_frames, Some(4));
+        assert_eq!(s.parts["right_hand"].acquire_frames, Some(4));
+        assert_eq!(s.parts["left_hand"].acquire_frames, None);
     }
 
     #[test]
