@@ -1,6 +1,6 @@
 //! `marionette detect INPUT...`: OpenCV-compatible Haar/LBP face detection
-//! on any frame source (images, directories, Y4M, raw streams, cameras, the
-//! synthetic performer). On the GPU the whole detection runs there: one
+//! on any frame source (images, directories, Y4M, video files, raw streams,
+//! cameras, the synthetic performer). On the GPU the whole detection runs there: one
 //! frame upload, gray, scale pyramid, integrals and cascade, and only the
 //! candidate list comes back.
 
