@@ -77,21 +77,9 @@ impl Projection {
         Self { distance: calibration.person_distance_m, calibration, tilt }
     }
 
-    /// The camera's roll (radians) at time `t`, where the IMU or the
-    /// calibration file gives one.
-    pub fn roll(&mut self, t: f64) -> Option<f64> {
-        match &mut self.tilt {
-            Tilt::Fixed => self.calibration.file_tilt.map(|(_, roll)| roll),
-            Tilt::Gravity(g) => g.at(t).map(|e| e.roll),
-            Tilt::Live(live) => {
-                live.poll();
-                live.filter.latest().map(|e| e.roll)
-            }
-        }
-    }
-
-    /// The camera pose at time `t`, or `None` while the distance is unknown.
-    pub fn pose(&mut self, t: f64, head: Option<&PartBox>) -> Result<Option<CameraPose>, HostError> {
+    /// The camera's pitch and roll (radians) at time `t`: the IMU's
+    /// estimate, else the calibration file's, else level.
+    pub fn tilt(&mut self, t: f64) -> (f64, f64) {
         let estimate = match &mut self.tilt {
             Tilt::Fixed => None,
             Tilt::Gravity(g) => g.at(t),
@@ -100,7 +88,17 @@ impl Projection {
                 live.filter.latest()
             }
         };
-        let (pitch, roll) = estimate.map_or_else(|| self.calibration.default_tilt(), |e| (e.pitch, e.roll));
+        estimate.map_or_else(|| self.calibration.default_tilt(), |e| (e.pitch, e.roll))
+    }
+
+    /// The camera pose at time `t`, or `None` while the distance is unknown.
+    pub fn pose(&mut self, t: f64, head: Option<&PartBox>) -> Result<Option<CameraPose>, HostError> {
+        let tilt = self.tilt(t);
+        self.pose_at(tilt, head)
+    }
+
+    /// [`Projection::pose`] with the tilt already known.
+    fn pose_at(&mut self, (pitch, roll): (f64, f64), head: Option<&PartBox>) -> Result<Option<CameraPose>, HostError> {
         if self.distance.is_none() {
             // The person stands still (the paper's premise): estimate D from
             // the first tracked face and keep it.
@@ -115,7 +113,14 @@ impl Projection {
 
     /// Fills `line.world` and `line.mcs`.
     pub fn apply(&mut self, line: &mut TrackLine) -> Result<(), HostError> {
-        let Some(pose) = self.pose(line.t, line.head.as_ref())? else {
+        let tilt = self.tilt(line.t);
+        self.apply_at(line, tilt)
+    }
+
+    /// [`Projection::apply`] with the tilt at the line's time already known
+    /// ([`Projection::tilt`]).
+    pub fn apply_at(&mut self, line: &mut TrackLine, tilt: (f64, f64)) -> Result<(), HostError> {
+        let Some(pose) = self.pose_at(tilt, line.head.as_ref())? else {
             line.world = Some(WorldPoints::default());
             return Ok(());
         };
@@ -144,14 +149,16 @@ impl<P: Perception> Pipeline<P> {
     /// while this one is tracked (a file or stream read ahead; a live camera
     /// should not wait for its next frame).
     pub fn process_ahead(&mut self, frame: &Frame, next: Option<&Frame>) -> Result<TrackLine, HostError> {
-        // A camera rolled by r shows the upright world turned by -r: the
-        // face search turns it back.
-        if let Some(p) = self.projection.as_mut() {
-            self.perception.set_upright(p.roll(frame.timestamp).map(|r| -r.to_degrees()));
+        // One tilt a frame, for the face search and the projection. A
+        // camera rolled by r shows the upright world turned by -r: the face
+        // search turns it back.
+        let tilt = self.projection.as_mut().map(|p| p.tilt(frame.timestamp));
+        if let Some((_, roll)) = tilt {
+            self.perception.set_upright(Some(-roll.to_degrees()));
         }
         let mut line = self.tracker.step_ahead(&mut self.perception, frame, next)?;
-        if let Some(p) = self.projection.as_mut() {
-            p.apply(&mut line)?;
+        if let (Some(p), Some(tilt)) = (self.projection.as_mut(), tilt) {
+            p.apply_at(&mut line, tilt)?;
         }
         Ok(line)
     }

@@ -70,7 +70,7 @@ impl Args {
 }
 
 /// Where the tracker and the decoder run.
-#[derive(Debug, Default)]
+#[derive(Debug)]
 struct Placement {
     /// The core the tracker and its device are pinned to.
     tracker: Option<usize>,
