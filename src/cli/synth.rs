@@ -24,7 +24,7 @@ pub struct Args {
     /// gesture plane; never the tilt (that comes from the IMU log).
     #[arg(long)]
     calib: Option<PathBuf>,
-    /// A builtin script (default, rest, circles, lines, wave, point, ear, cross, touch, occlusions, quick) or a TOML file.
+    /// A builtin script (default, rest, circles, lines, wave, point, ear, cross, crossings, touch, occlusions, quick, one_raised) or a TOML file.
     #[arg(long, default_value = "default")]
     script: String,
     /// plain, textured or cluttered.
@@ -67,9 +67,35 @@ pub struct Args {
     /// Skin tone: light, fair, medium, tan, brown, dark (default: chosen by the seed).
     #[arg(long)]
     skin: Option<String>,
-    /// A face image (PNG/JPEG, the face filling it) instead of the procedural face.
+    /// A face image (PNG/JPEG, the face filling it, or --face-box of it)
+    /// instead of the procedural face; the hands take its cheeks' colour,
+    /// varied by the seed.
     #[arg(long)]
     face: Option<PathBuf>,
+    /// The face's rectangle X,Y,W,H (pixels) in --face.
+    #[arg(long, value_name = "X,Y,W,H", value_parser = parse_box)]
+    face_box: Option<[u32; 4]>,
+    /// A photograph behind the person (scaled to cover the frame; the part
+    /// shown is chosen by the seed) instead of --background.
+    #[arg(long, value_name = "IMAGE")]
+    background_image: Option<PathBuf>,
+    /// The head's roll, degrees (positive: its top toward the image's right), within ±30.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    head_tilt_deg: f64,
+    /// Radial lens distortion K1 (OpenCV's model; --calib carries it).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    k1: f64,
+    /// Radial lens distortion K2.
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    k2: f64,
+    /// Camera bumps: jolts of the pitch and roll up to this many degrees
+    /// every 1.5 to 3 s, dying out in half a second (the IMU log follows).
+    #[arg(long, default_value_t = 0.0)]
+    bump_deg: f64,
+    /// The resting hands' offset X,Y,Z from the usual rest pose, metres (x
+    /// toward the camera, y outward, z up; mirrored for the left hand).
+    #[arg(long, value_name = "X,Y,Z", value_parser = parse_offset, allow_hyphen_values = true)]
+    rest_offset: Option<[f64; 3]>,
     /// IMU sample rate, Hz.
     #[arg(long, default_value_t = 200.0)]
     imu_rate: f64,
@@ -104,6 +130,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         seed: a.seed,
         skin,
         face: a.face.clone(),
+        face_box: a.face_box,
+        background_image: a.background_image.clone(),
+        head_tilt_deg: a.head_tilt_deg,
+        lens_k: [a.k1, a.k2],
+        bump_deg: a.bump_deg,
+        rest_offset_m: a.rest_offset.unwrap_or_default(),
         script: Script::load(&a.script)?,
         imu_rate_hz: a.imu_rate,
         ..SynthConfig::default()
@@ -153,6 +185,18 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     );
     eprintln!("wrote {n} frames to {}", a.output.display());
     Ok(())
+}
+
+/// `X,Y,W,H` in pixels.
+fn parse_box(s: &str) -> Result<[u32; 4], String> {
+    let v: Vec<u32> = s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e} (want X,Y,W,H in pixels)"))?;
+    v.try_into().map_err(|_| format!("{s:?}: want four numbers X,Y,W,H"))
+}
+
+/// `X,Y,Z` in metres.
+fn parse_offset(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e} (want X,Y,Z in metres)"))?;
+    v.try_into().map_err(|_| format!("{s:?}: want three numbers X,Y,Z"))
 }
 
 /// The calibration a user of this camera would have (see `--calib`).

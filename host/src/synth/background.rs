@@ -185,3 +185,27 @@ fn clutter(canvas: &mut Canvas, rng: &mut ChaCha8Rng, horizon: f32, skin_tones: 
         info.skin_distractors.push([cx - rx - 1.0, cy - ry - 1.0, cx + rx + 1.0, cy + ry + 1.0]);
     }
 }
+
+/// A photograph as the background: scaled (bilinear) to cover the frame,
+/// the part shown chosen by the seed.
+pub fn photo(path: &std::path::Path, width: u32, height: u32, seed: u64) -> Result<Canvas, super::SynthError> {
+    let err = |reason: String| super::SynthError::Io { what: format!("background image {}", path.display()), reason };
+    let img = image::open(path).map_err(|e| err(e.to_string()))?.to_rgb8();
+    let (iw, ih) = img.dimensions();
+    if iw < 8 || ih < 8 {
+        return Err(err(format!("the image is {iw}x{ih}; it needs at least 8x8 pixels")));
+    }
+    // Cover the frame, with up to a fifth more to pan over.
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5EED_F070);
+    let s = (width as f32 / iw as f32).max(height as f32 / ih as f32) * (1.0 + 0.2 * rng.random::<f32>());
+    let (sw, sh) = (((iw as f32 * s).ceil() as u32).max(width), ((ih as f32 * s).ceil() as u32).max(height));
+    let scaled = image::imageops::resize(&img, sw, sh, image::imageops::FilterType::Triangle);
+    let (ox, oy) = (rng.random_range(0..=sw - width), rng.random_range(0..=sh - height));
+    let mut canvas = Canvas::new(width, height, [0.0; 3]);
+    for (i, p) in canvas.px.iter_mut().enumerate() {
+        let (x, y) = (i as u32 % width + ox, i as u32 / width + oy);
+        let q = scaled.get_pixel(x, y).0;
+        *p = [f32::from(q[0]), f32::from(q[1]), f32::from(q[2])];
+    }
+    Ok(canvas)
+}

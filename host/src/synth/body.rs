@@ -26,6 +26,9 @@ pub struct Body {
     pub hand_half_width: f64,
     /// x of the gesture plane (the hands' plane for planar gestures).
     pub gesture_plane: f64,
+    /// The resting hand's offset from the usual rest pose (x toward the
+    /// camera, y outward, z up), metres; mirrored for the left hand.
+    pub rest_offset: DVec3,
 }
 
 impl Default for Body {
@@ -41,6 +44,7 @@ impl Default for Body {
             hand_half_length: 0.085,
             hand_half_width: 0.046,
             gesture_plane: 0.35,
+            rest_offset: DVec3::ZERO,
         }
     }
 }
@@ -58,7 +62,8 @@ impl Body {
     /// Where a hand hangs at rest (beside the hips, slightly in front).
     pub fn rest(&self, right: bool) -> DVec3 {
         let side = if right { -1.0 } else { 1.0 };
-        DVec3::new(0.08, side * 0.27, self.shoulder_z - 0.56)
+        let o = self.rest_offset;
+        DVec3::new(0.08 + o.x, side * (0.27 + o.y), self.shoulder_z - 0.56 + o.z)
     }
 
     /// The face centre on the vertical body plane x = 0.

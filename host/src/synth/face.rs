@@ -20,19 +20,47 @@ pub enum FaceStyle {
 }
 
 impl FaceStyle {
-    /// Loads a face image (PNG or JPEG); the face should fill the image.
-    pub fn load(path: &Path) -> Result<Self, SynthError> {
-        let img = image::open(path)
-            .map_err(|e| SynthError::Face { path: path.display().to_string(), reason: e.to_string() })?
-            .to_rgb8();
+    /// Loads a face image (PNG or JPEG): the face fills the image, or the
+    /// rectangle `crop` (x, y, w, h px) of it.
+    pub fn load(path: &Path, crop: Option<[u32; 4]>) -> Result<Self, SynthError> {
+        let err = |reason: String| SynthError::Face { path: path.display().to_string(), reason };
+        let mut img = image::open(path).map_err(|e| err(e.to_string()))?.to_rgb8();
+        if let Some([x, y, w, h]) = crop {
+            let (iw, ih) = img.dimensions();
+            if x.checked_add(w).is_none_or(|r| r > iw) || y.checked_add(h).is_none_or(|b| b > ih) {
+                return Err(err(format!("the face box {x},{y},{w},{h} leaves the {iw}x{ih} image")));
+            }
+            img = image::imageops::crop_imm(&img, x, y, w, h).to_image();
+        }
         let (width, height) = img.dimensions();
         if width < 8 || height < 8 {
-            return Err(SynthError::Face {
-                path: path.display().to_string(),
-                reason: format!("the image is {width}x{height}; a face needs at least 8x8 pixels"),
-            });
+            return Err(err(format!("the face is {width}x{height} pixels; it needs at least 8x8")));
         }
         Ok(Self::Image { width, height, rgb: img.into_raw() })
+    }
+
+    /// The skin colour of an image face: the per-channel median over the
+    /// cheeks (below the eyes, beside the nose, above the mouth's corners),
+    /// where a frontal face shows skin. `None` for the procedural face.
+    pub fn cheek_tone(&self) -> Option<Rgb> {
+        let Self::Image { width, height, rgb } = self else { return None };
+        let mut ch: [Vec<u8>; 3] = Default::default();
+        for (i, p) in rgb.chunks_exact(3).enumerate() {
+            let (x, y) = ((i % *width as usize) as f32, (i / *width as usize) as f32);
+            let u = 2.0 * (x + 0.5) / *width as f32 - 1.0;
+            let v = 2.0 * (y + 0.5) / *height as f32 - 1.0;
+            if (0.2..0.55).contains(&u.abs()) && (0.0..0.35).contains(&v) {
+                for k in 0..3 {
+                    ch[k].push(p[k]);
+                }
+            }
+        }
+        let median = |v: &mut Vec<u8>| {
+            v.sort_unstable();
+            v.get(v.len() / 2).map(|&m| f32::from(m))
+        };
+        let [r, g, b] = &mut ch;
+        Some([median(r)?, median(g)?, median(b)?])
     }
 }
 

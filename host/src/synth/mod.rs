@@ -128,7 +128,27 @@ pub struct SynthConfig {
     pub seed: u64,
     /// Index into [`SKIN_TONES`]; `None`: chosen by the seed.
     pub skin: Option<usize>,
+    /// A face image instead of the procedural face; then the hands take
+    /// its cheeks' colour, varied by the seed (a person's hands are not
+    /// exactly the colour of their face).
     pub face: Option<PathBuf>,
+    /// The face's rectangle (x, y, w, h px) in `face`; `None`: all of it.
+    pub face_box: Option<[u32; 4]>,
+    /// A photograph behind the person instead of `background`.
+    pub background_image: Option<PathBuf>,
+    /// The head's roll, degrees: positive leans its top toward the
+    /// person's left (the image's right), within +-30.
+    pub head_tilt_deg: f64,
+    /// Radial lens distortion k1, k2 (OpenCV's model, normalised
+    /// coordinates); the truth and the calibration carry it.
+    pub lens_k: [f64; 2],
+    /// Camera bumps: jolts of the camera's pitch and roll of up to this
+    /// many degrees, every 1.5 to 3 s, each dying out in about half a
+    /// second; at most 10.
+    pub bump_deg: f64,
+    /// The resting hands' offset from the usual rest pose, metres (x
+    /// toward the camera, y outward, z up; mirrored for the left hand).
+    pub rest_offset_m: [f64; 3],
     pub script: Script,
     /// Lateral sway of the upper body, metres (0 = still).
     pub body_sway_m: f64,
@@ -162,6 +182,12 @@ impl Default for SynthConfig {
             seed: 0,
             skin: None,
             face: None,
+            face_box: None,
+            background_image: None,
+            head_tilt_deg: 0.0,
+            lens_k: [0.0; 2],
+            bump_deg: 0.0,
+            rest_offset_m: [0.0; 3],
             script: Script::builtin("default").unwrap_or(Script { name: String::new(), gestures: Vec::new() }),
             body_sway_m: 0.0,
             camera_from_imu: DMat3::IDENTITY,
@@ -210,7 +236,11 @@ pub struct Performer {
     background: Canvas,
     background_info: BackgroundInfo,
     face: FaceStyle,
+    /// The face's skin colour; the hands'.
     skin: Rgb,
+    hand_skin: Rgb,
+    /// Camera bumps: (start time s, pitch and roll amplitude rad).
+    bumps: Vec<(f64, f64, f64)>,
     hair: Rgb,
     shirt: Rgb,
     trousers: Rgb,
@@ -271,6 +301,18 @@ impl Performer {
                 return bad(format!("{name} {v} must be a non-negative number"));
             }
         }
+        if !(cfg.head_tilt_deg.is_finite() && cfg.head_tilt_deg.abs() <= 30.0) {
+            return bad(format!("head tilt {} degrees must be within +-30", cfg.head_tilt_deg));
+        }
+        if !(cfg.bump_deg.is_finite() && (0.0..=10.0).contains(&cfg.bump_deg)) {
+            return bad(format!("bump {} degrees must be in 0..10", cfg.bump_deg));
+        }
+        if !cfg.lens_k.iter().all(|k| k.is_finite() && k.abs() <= 1.0) {
+            return bad(format!("lens distortion {:?} must be within +-1", cfg.lens_k));
+        }
+        if !cfg.rest_offset_m.iter().all(|o| o.is_finite() && o.abs() <= 0.15) {
+            return bad(format!("rest offset {:?} m must be within +-0.15 m", cfg.rest_offset_m));
+        }
         if cfg.lighting >= 1.0 || cfg.sway_deg > 10.0 || cfg.body_sway_m > 0.2 {
             return bad("lighting must be < 1, sway <= 10 degrees, body sway <= 0.2 m".into());
         }
@@ -285,9 +327,14 @@ impl Performer {
             return bad("camera_from_imu is not a rotation".into());
         }
         let f = cfg.focal_px.unwrap_or(525.0 * f64::from(cfg.width) / 640.0);
-        let k = Intrinsics::ideal(cfg.width, cfg.height, f);
+        let mut k = Intrinsics::ideal(cfg.width, cfg.height, f);
+        k.distortion = marionette_calib::Distortion([cfg.lens_k[0], cfg.lens_k[1], 0.0, 0.0, 0.0]);
         k.validate()?;
-        let body = Body { gesture_plane: cfg.gesture_plane_m, ..Body::default() };
+        let body = Body {
+            gesture_plane: cfg.gesture_plane_m,
+            rest_offset: DVec3::from_array(cfg.rest_offset_m),
+            ..Body::default()
+        };
         let timeline = Timeline::compile(&cfg.script, &body)?;
         if timeline.phases.is_empty() {
             return Err(SynthError::Script { what: cfg.script.name.clone(), reason: "no gestures".into() });
@@ -303,9 +350,31 @@ impl Performer {
         let trousers = TROUSERS[pick.random_range(0..TROUSERS.len())];
         let hair = HAIR[pick.random_range(0..HAIR.len())];
         let face = match &cfg.face {
-            Some(p) => FaceStyle::load(p)?,
+            Some(p) => FaceStyle::load(p, cfg.face_box)?,
             None => FaceStyle::Procedural,
         };
+        let mut vary = rng_for(cfg.seed, 5, 0);
+        let (skin, hand_skin) = match face.cheek_tone() {
+            // Hands a little lighter or darker, redder or yellower than the cheeks.
+            Some(tone) => {
+                let gain = vary.random_range(0.85..1.08f32);
+                let (red, blue) = (vary.random_range(0.98..1.06f32), vary.random_range(0.9..1.02f32));
+                (tone, [tone[0] * gain * red, tone[1] * gain, tone[2] * gain * blue])
+            }
+            None => (skin, skin),
+        };
+        // Bumps at 1.5..3 s intervals over the clip, random in sign.
+        let mut bumps = Vec::new();
+        if cfg.bump_deg > 0.0 {
+            let end = cfg.frames.map_or(timeline.duration(), |n| n as f64 / cfg.fps);
+            let mut t = vary.random_range(0.5..2.0);
+            while t < end {
+                let mut amp = || cfg.bump_deg.to_radians() * vary.random_range(0.4..1.0) * if vary.random::<bool>() { 1.0 } else { -1.0 };
+                let (p, r) = (amp(), amp());
+                bumps.push((t, p, r));
+                t += vary.random_range(1.5..3.0);
+            }
+        }
         let pose0 = CameraPose::new(cfg.distance_m, cfg.camera_height_m, cfg.pitch_deg.to_radians(), cfg.roll_deg.to_radians())?;
         // The wall's foot 1.5 m behind the person.
         let horizon = pose0
@@ -315,11 +384,28 @@ impl Performer {
             .clamp(0.0, cfg.height as f32);
         // Distractors in other skin tones than the performer's.
         let tones: Vec<Rgb> = (1..=3).map(|o| SKIN_TONES[(skin_idx + 2 * o) % SKIN_TONES.len()].1).collect();
-        let (background, background_info) =
-            background::render(cfg.background, cfg.width, cfg.height, horizon, cfg.seed, &tones);
+        let (background, background_info) = match &cfg.background_image {
+            Some(p) => (background::photo(p, cfg.width, cfg.height, cfg.seed)?, BackgroundInfo::default()),
+            None => background::render(cfg.background, cfg.width, cfg.height, horizon, cfg.seed, &tones),
+        };
         let mut g = rng_for(cfg.seed, 2, 0);
         let gauss = (0..4096).map(|_| normal(&mut g) as f32).collect();
-        Ok(Self { cfg, k, body, timeline, background, background_info, face, skin, hair, shirt, trousers, gauss })
+        Ok(Self {
+            cfg,
+            k,
+            body,
+            timeline,
+            background,
+            background_info,
+            face,
+            skin,
+            hand_skin,
+            bumps,
+            hair,
+            shirt,
+            trousers,
+            gauss,
+        })
     }
 
     pub fn config(&self) -> &SynthConfig {
@@ -347,11 +433,20 @@ impl Performer {
         self.cfg.frames.unwrap_or_else(|| (self.timeline.duration() * self.cfg.fps).ceil().max(1.0) as u64)
     }
 
-    /// Camera pitch and roll (radians) at time t (with the sway).
+    /// Camera pitch and roll (radians) at time t (with the sway and bumps).
     pub fn pitch_roll(&self, t: f64) -> (f64, f64) {
         let a = self.cfg.sway_deg.to_radians();
-        let pitch = self.cfg.pitch_deg.to_radians() + a * (TAU * 0.23 * t).sin();
-        let roll = self.cfg.roll_deg.to_radians() + 0.7 * a * (TAU * 0.31 * t + 1.0).sin();
+        let mut pitch = self.cfg.pitch_deg.to_radians() + a * (TAU * 0.23 * t).sin();
+        let mut roll = self.cfg.roll_deg.to_radians() + 0.7 * a * (TAU * 0.31 * t + 1.0).sin();
+        // A bump: a damped 2 Hz swing, smooth from its start.
+        for &(t0, p, r) in &self.bumps {
+            let s = t - t0;
+            if s > 0.0 && s < 2.0 {
+                let k = (TAU * 2.0 * s).sin() * (-s / 0.15).exp() * (1.0 - (-s / 0.02).exp());
+                pitch += p * k;
+                roll += r * k;
+            }
+        }
         (pitch, roll)
     }
 
@@ -428,12 +523,15 @@ impl Performer {
         let b = &self.body;
         let pose = &sc.pose;
         let head = sc.head;
-        let face = self.disc(pose, head, DVec3::Y * b.face_half_width, DVec3::NEG_Z * b.face_half_height);
+        // The head's roll about its centre: `across` to the person's left, `down` to the chin.
+        let tilt = self.cfg.head_tilt_deg.to_radians();
+        let (across, down) = (DVec3::new(0.0, tilt.cos(), -tilt.sin()), DVec3::new(0.0, -tilt.sin(), -tilt.cos()));
+        let face = self.disc(pose, head, across * b.face_half_width, down * b.face_half_height);
         let hair = self.disc(
             pose,
-            head + DVec3::new(-0.02, 0.0, 0.032),
-            DVec3::Y * (b.face_half_width + 0.018),
-            DVec3::NEG_Z * (b.face_half_height + 0.028),
+            head + DVec3::new(-0.02, 0.0, 0.0) - down * 0.032,
+            across * (b.face_half_width + 0.018),
+            down * (b.face_half_height + 0.028),
         );
         let sy = sc.sway;
         let chin = b.face_z - b.face_half_height;
@@ -531,7 +629,7 @@ impl Performer {
             order = [1, 0];
         }
         let sleeve = scale(shirt, 0.93);
-        let skin = self.skin;
+        let skin = self.hand_skin;
         for i in order {
             let (sleeves, hand, _) = &lay.arms[i];
             for s in sleeves {

@@ -142,16 +142,26 @@ pub enum Gesture {
         #[serde(default = "hold_default")]
         hold_s: f64,
     },
-    /// The hands cross in front of the chest, hold, uncross.
+    /// The hands cross in front of the chest, hold, uncross; the `front`
+    /// hand on the gesture plane, the other `behind_m` behind it (about 0.03:
+    /// touching; more: passing a few centimetres apart).
     Cross {
         #[serde(default = "one")]
         hold_s: f64,
+        #[serde(default)]
+        front: HandSel,
+        #[serde(default = "behind_default")]
+        behind_m: f64,
     },
     /// The hands meet and touch in front of the chest, hold, part.
     Touch {
         #[serde(default = "one")]
         hold_s: f64,
     },
+}
+
+fn behind_default() -> f64 {
+    0.04
 }
 
 fn wave_cycles() -> f64 {
@@ -169,8 +179,10 @@ pub struct Script {
 }
 
 /// The builtin script names.
-pub const BUILTIN_SCRIPTS: [&str; 11] =
-    ["default", "rest", "circles", "lines", "wave", "point", "ear", "cross", "touch", "occlusions", "quick"];
+pub const BUILTIN_SCRIPTS: [&str; 13] = [
+    "default", "rest", "circles", "lines", "wave", "point", "ear", "cross", "crossings", "touch", "occlusions", "quick",
+    "one_raised",
+];
 
 impl Script {
     /// Parses TOML text; `what` names the source in errors.
@@ -188,6 +200,7 @@ impl Script {
         use Gesture::*;
         let c = |hand, size, speed, cycles, clockwise| Circle { hand, size, speed, cycles, clockwise };
         let l = |hand, size, speed, direction, cycles| Line { hand, size, speed, direction, cycles };
+        let x = |hold_s, front, behind_m| Cross { hold_s, front, behind_m };
         let gestures = match name {
             "rest" => vec![Rest { duration_s: 3.0 }],
             "circles" => vec![
@@ -219,12 +232,26 @@ impl Script {
                 Rest { duration_s: 0.5 },
             ],
             "ear" => vec![Rest { duration_s: 0.5 }, Ear { hand: HandSel::Right, hold_s: 2.0 }, Rest { duration_s: 0.5 }],
-            "cross" => vec![Rest { duration_s: 0.5 }, Cross { hold_s: 1.0 }, Rest { duration_s: 0.5 }],
+            "cross" => vec![Rest { duration_s: 0.5 }, x(1.0, HandSel::Right, 0.04), Rest { duration_s: 0.5 }],
+            "crossings" => vec![
+                Rest { duration_s: 0.5 },
+                x(0.6, HandSel::Right, 0.06),
+                x(0.6, HandSel::Left, 0.06),
+                x(0.6, HandSel::Right, 0.03),
+                x(0.6, HandSel::Left, 0.03),
+                Rest { duration_s: 0.5 },
+            ],
+            "one_raised" => vec![
+                Point { hand: HandSel::Right, hold_s: 2.0 },
+                c(HandSel::Right, Size::Large, Speed::Slow, 2.0, false),
+                Wave { hand: HandSel::Right, speed: Speed::Fast, cycles: 3.0 },
+                Rest { duration_s: 0.5 },
+            ],
             "touch" => vec![Rest { duration_s: 0.5 }, Touch { hold_s: 1.0 }, Rest { duration_s: 0.5 }],
             "occlusions" => vec![
                 Rest { duration_s: 0.5 },
                 Ear { hand: HandSel::Right, hold_s: 1.5 },
-                Cross { hold_s: 0.8 },
+                x(0.8, HandSel::Right, 0.04),
                 Ear { hand: HandSel::Left, hold_s: 1.0 },
                 Touch { hold_s: 0.8 },
                 Rest { duration_s: 0.5 },
@@ -245,7 +272,7 @@ impl Script {
                 Point { hand: HandSel::Left, hold_s: 1.5 },
                 Ear { hand: HandSel::Right, hold_s: 2.0 },
                 c(HandSel::Both, Size::Large, Speed::Slow, 1.0, false),
-                Cross { hold_s: 1.0 },
+                x(1.0, HandSel::Right, 0.04),
                 Touch { hold_s: 1.0 },
                 Ear { hand: HandSel::Left, hold_s: 1.5 },
                 Rest { duration_s: 1.0 },
@@ -503,13 +530,20 @@ impl Timeline {
                         Traj::Move { from: l_ear, to: body.rest(false) },
                     );
                 }
-                Gesture::Cross { hold_s } => {
+                Gesture::Cross { hold_s, front, behind_m } => {
                     let hold = positive(hold_s, "hold_s")?;
+                    if !(behind_m.is_finite() && (0.0..=0.3).contains(&behind_m)) {
+                        return Err(bad(format!("gesture {} ({g:?}): behind_m must be in 0..0.3 m, got {behind_m}", i + 1)));
+                    }
+                    let (r_x, l_x) = match front {
+                        HandSel::Left => (d - behind_m, d),
+                        _ => (d, d - behind_m),
+                    };
                     let z = body.shoulder_z - 0.25;
-                    let r_start = DVec3::new(d, -0.22, z);
-                    let l_start = DVec3::new(d - 0.04, 0.22, z - 0.03);
-                    let r_end = DVec3::new(d, 0.13, z + 0.02);
-                    let l_end = DVec3::new(d - 0.04, -0.13, z - 0.05);
+                    let r_start = DVec3::new(r_x, -0.22, z);
+                    let l_start = DVec3::new(l_x, 0.22, z - 0.03);
+                    let r_end = DVec3::new(r_x, 0.13, z + 0.02);
+                    let l_end = DVec3::new(l_x, -0.13, z - 0.05);
                     b.move_to(r_start, l_start, "move");
                     b.push(1.0, "cross", Traj::Move { from: r_start, to: r_end }, Traj::Move { from: l_start, to: l_end });
                     b.push(hold, "cross", Traj::Hold(r_end), Traj::Hold(l_end));

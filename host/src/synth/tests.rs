@@ -418,3 +418,68 @@ fn synth_is_a_frame_source() {
     }
     assert_eq!(f.index, n);
 }
+
+/// The photographed performer's parts: a face cropped from a real photo
+/// (the hands in its cheeks' colour, varied by the seed), a photo behind,
+/// the head tilted (the truth's head angle says so), lens distortion in the
+/// truth's projection, bumps in the camera's tilt, resting hands moved.
+#[test]
+fn photographed_performer_parts() {
+    let Some(shared) = marionette_engine::testing::shared_dir() else { return };
+    let shared = shared.join("faces/images");
+    let photo = |f: &mut SynthConfig| {
+        f.face = Some(shared.join("grace_hopper.png"));
+        f.face_box = Some([153, 58, 228, 308]);
+        f.background_image = Some(shared.join("ocv_building.png"));
+        f.seed = 3;
+    };
+    let p = performer("rest", |f| photo(f));
+    let tone = p.skin();
+    assert!(tone[0] > tone[1] && tone[1] > tone[2], "a face's cheeks are red over green over blue: {tone:?}");
+    assert_ne!(p.hand_skin, p.skin, "the hands are not exactly the face's colour");
+    let (frame, truth) = p.render(0).unwrap();
+    // The building's wall, not the plain wall's grey, top left.
+    assert_ne!(px(&frame, 200, 40), Performer::new(SynthConfig::default()).unwrap().render(0).unwrap().0.rgb.get(3 * (40 * 640 + 200)..3 * (40 * 640 + 200) + 3));
+    let upright = truth.track.head.unwrap().angle;
+    let tilted = performer("rest", |f| {
+        photo(f);
+        f.head_tilt_deg = 15.0;
+    });
+    let angle = tilted.truth(0).unwrap().track.head.unwrap().angle;
+    assert!((angle - upright - 15.0).abs() < 1.0, "a head tilted 15 degrees toward the image's right: {upright} -> {angle}");
+    // Distortion moves an off-centre hand in the truth as OpenCV's model does.
+    let lens = performer("rest", |f| f.lens_k = [-0.2, 0.0]);
+    let (plain, bent) = (performer("rest", |_| {}).truth(0).unwrap(), lens.truth(0).unwrap());
+    let (a, b) = (plain.track.right_hand.unwrap(), bent.track.right_hand.unwrap());
+    let k = lens.intrinsics();
+    let r2 = ((a.x - k.cx) / k.fx).powi(2) + ((a.y - k.cy) / k.fy).powi(2);
+    assert!(((b.x - k.cx) - (a.x - k.cx) * (1.0 - 0.2 * r2)).abs() < 0.01, "{a:?} -> {b:?}");
+    // Bumps: the tilt jolts and settles; none without them.
+    let bumpy = performer("default", |f| f.bump_deg = 3.0);
+    let jolt = (0..300).map(|i| bumpy.pitch_roll(f64::from(i) / 30.0).0.abs()).fold(0.0, f64::max);
+    assert!(jolt > 0.5f64.to_radians() && jolt <= 3.0f64.to_radians(), "bump {jolt} rad");
+    assert_eq!(performer("default", |_| {}).pitch_roll(1.3), (0.0, 0.0));
+    // Resting hands moved outward by 5 cm.
+    let out = performer("rest", |f| f.rest_offset_m = [0.0, 0.05, 0.0]);
+    let (r, l) = (out.scene(0.0).unwrap().right, out.scene(0.0).unwrap().left);
+    assert!((r.y + 0.32).abs() < 1e-9 && (l.y - 0.32).abs() < 1e-9, "{r} {l}");
+    // A face box outside the image is an error that says so.
+    let e = Performer::new(SynthConfig { face: Some(shared.join("grace_hopper.png")), face_box: Some([400, 400, 200, 200]), ..SynthConfig::default() })
+        .expect_err("the box leaves the image");
+    assert!(e.to_string().contains("leaves the 512x512 image"), "{e}");
+}
+
+/// Crossings put the named hand in front and the other `behind_m` behind.
+#[test]
+fn crossings_put_either_hand_in_front() {
+    let p = performer("crossings", |_| {});
+    let d = p.body().gesture_plane;
+    let fronts: Vec<(f64, f64)> = (0..p.frame_count())
+        .filter_map(|i| {
+            let sc = p.scene(i as f64 / 30.0).ok()?;
+            (sc.label == "cross").then_some((sc.right.x, sc.left.x))
+        })
+        .collect();
+    assert!(fronts.iter().any(|&(r, l)| (r - d).abs() < 1e-9 && (l - (d - 0.06)).abs() < 1e-9), "right in front, left 6 cm behind");
+    assert!(fronts.iter().any(|&(r, l)| (l - d).abs() < 1e-9 && (r - (d - 0.03)).abs() < 1e-9), "left in front, right 3 cm behind");
+}
