@@ -141,9 +141,11 @@ pub fn score(truth: &[TrackLine], track: &[TrackLine]) -> Score {
                     errors.push(dist((b.x, b.y), (tb.x, tb.y)));
                 }
             }
-            if let (Some(to), Some(b)) = (other.and_then(|o| centre(t, o)), ours) {
+            // Judged on visible frames only: hands that swap while merged
+            // (a crossing) show it when they part.
+            if let (Some(to), Some(b), false) = (other.and_then(|o| centre(t, o)), ours, occluded) {
                 let now = dist((b.x, b.y), to) < dist((b.x, b.y), (tb.x, tb.y));
-                if now && !swapped && !occluded {
+                if now && !swapped {
                     s.identity_swaps += 1;
                 }
                 swapped = now;
@@ -243,6 +245,25 @@ mod tests {
         assert_eq!(rh.reacquire_frames, vec![Some(2)]);
         assert_eq!(rh.identity_swaps, 1);
         assert_eq!(s.parts["left_hand"].identity_swaps, 0);
+    }
+
+    /// Hands that cross while merged (both occluded) and come out the wrong
+    /// way round: one swap each, seen when they part.
+    #[test]
+    fn a_swap_made_while_merged_counts_when_the_hands_part() {
+        use PartState::{Occluded as O, Tracked as T};
+        let (mut truth, mut track) = (Vec::new(), Vec::new());
+        for i in 0..20u64 {
+            let merged = (5..10).contains(&i);
+            let st = if merged { O } else { T };
+            // The truth crosses at the merge; ours stays where it was.
+            let (r, l) = if i < 7 { (100.0, 300.0) } else { (300.0, 100.0) };
+            truth.push(line(i, None, b(r, 100.0, st), b(l, 100.0, st)));
+            track.push(line(i, None, b(100.0, 100.0, st), b(300.0, 100.0, st)));
+        }
+        let s = score(&truth, &track);
+        assert_eq!(s.parts["right_hand"].identity_swaps, 1);
+        assert_eq!(s.parts["left_hand"].identity_swaps, 1);
     }
 
     /// The head counts from its first visible frame; a hand from the frame
