@@ -92,8 +92,8 @@ impl Perception for CountRegions<'_> {
     fn faces(&mut self, frame: &marionette_host::Frame, roi: Option<Rect>) -> Result<Vec<Rect>, marionette_host::HostError> {
         self.inner.faces(frame, roi)
     }
-    fn learn(&mut self, face: Rect) -> Result<(), marionette_host::HostError> {
-        self.inner.learn(face)
+    fn learn(&mut self, frame: &marionette_host::Frame, face: Rect) -> Result<(), marionette_host::HostError> {
+        self.inner.learn(frame, face)
     }
     fn measure(
         &mut self,

@@ -104,7 +104,10 @@ fn spread(request: &Request, head: Vec<JobOutput>, hands: Vec<JobOutput>, grid: 
 #[derive(Debug)]
 pub struct CpuPerception {
     params: HistParams,
+    /// The face finder's skin mask.
     skin_params: SkinParams,
+    /// The tracking gate, fitted to the face ([`learn_face`]).
+    track_params: SkinParams,
     faces: Box<dyn FaceFinder>,
     frame: Option<Frame>,
     /// The loaded frame's skin mask with morphology, made when first asked for.
@@ -117,6 +120,7 @@ impl CpuPerception {
         Self {
             params: HistParams::default(),
             skin_params: SkinParams::default(),
+            track_params: SkinParams::default().raw(),
             faces,
             frame: None,
             skin: None,
@@ -146,10 +150,10 @@ impl Perception for CpuPerception {
         self.faces.find(f, skin, roi)
     }
 
-    fn learn(&mut self, face: Rect) -> Result<(), HostError> {
-        let (f, skin) = frame_and_skin(&self.frame, &mut self.skin, &self.skin_params)?;
-        let counts = backproject::cpu::histogram(&f.rgb, f.width, f.height, face, Some(skin), &self.params)?;
-        self.model = Some(HsModel::from_counts(self.params, counts)?);
+    fn learn(&mut self, _frame: &Frame, face: Rect) -> Result<(), HostError> {
+        let (gate, model) = learn_face(self.frame()?, face, &self.params)?;
+        self.track_params = gate;
+        self.model = Some(model);
         Ok(())
     }
 
@@ -157,7 +161,7 @@ impl Perception for CpuPerception {
         let f = self.frame()?;
         let model = self.model.as_ref().ok_or_else(|| HostError::Invalid("no colour model learnt yet".into()))?;
         let (w, h) = (f.width, f.height);
-        let mut prob = backproject::cpu::back_project_skin(&f.rgb, w, h, model, &self.skin_params)?;
+        let mut prob = backproject::cpu::back_project_skin(&f.rgb, w, h, model, &self.track_params)?;
         backproject::cpu::clear_outside(&mut prob, w, &request.region_list());
         let mut masked = prob.clone();
         if let Some(r) = request.face_mask {
@@ -177,6 +181,94 @@ impl Perception for CpuPerception {
 fn frame_and_skin<'a>(frame: &'a Option<Frame>, skin: &'a mut Option<Vec<u8>>, params: &SkinParams) -> Result<(&'a Frame, &'a [u8]), HostError> {
     let f = frame.as_ref().ok_or_else(|| HostError::Invalid("no frame loaded".into()))?;
     Ok((f, skin.get_or_insert_with(|| skin::cpu::skin_mask(&f.rgb, f.width, f.height, params))))
+}
+
+/// The widest the tracking gate grows to fit a face (YCrCb): beyond it
+/// lie lips, wood and brick more than skin.
+const GATE_CR: (u8, u8) = (125, 185);
+const GATE_CB: (u8, u8) = (70, 135);
+
+/// Fits the tracking to a detected face: the skin gate and the colour model.
+///
+/// A person's hands are not exactly the colour of the face, and a face
+/// photographed in warm light can sit past the fixed skin box (Cr above
+/// 173). So the gate is the skin box grown to hold the middle 80 % of the
+/// face's chromatic pixels (their Cr and Cb, 3 levels more on each side,
+/// within [`GATE_CR`] and [`GATE_CB`]). The hue-saturation model starts
+/// from the face pixels inside that gate (with the open/close), smoothed by
+/// one bin each way ([`smoothed`]) so that a hand a little more or less
+/// saturated than the face still back-projects.
+pub fn learn_face(frame: &Frame, face: Rect, hist: &HistParams) -> Result<(SkinParams, HsModel), HostError> {
+    let face = face.clip(frame.width, frame.height);
+    if face.is_empty() {
+        return Err(HostError::Invalid(format!("face box {face:?} lies outside the {}x{} frame", frame.width, frame.height)));
+    }
+    let (w, h) = (face.width, face.height);
+    let px = |x: i32, y: i32| {
+        let i = 3 * (y as usize * frame.width as usize + x as usize);
+        (frame.rgb[i], frame.rgb[i + 1], frame.rgb[i + 2])
+    };
+    // The face's middle: cheeks, nose and mouth, not the hair or background at its corners.
+    let (mut cr, mut cb) = (Vec::new(), Vec::new());
+    for y in face.y + h * 3 / 10..face.y + h * 17 / 20 {
+        for x in face.x + w / 4..face.x + w * 3 / 4 {
+            let (r, g, b) = px(x, y);
+            let [_, s, v] = skin::cpu::hsv(r, g, b);
+            if s >= hist.smin && v >= 40 {
+                let [_, c_r, c_b] = skin::cpu::ycrcb(r, g, b);
+                cr.push(c_r);
+                cb.push(c_b);
+            }
+        }
+    }
+    let base = SkinParams::default().raw();
+    let range = |v: &mut Vec<u8>, fixed: skin::Range, (lo, hi): (u8, u8)| {
+        v.sort_unstable();
+        if v.len() < 16 {
+            return fixed;
+        }
+        let (p10, p90) = (v[v.len() / 10], v[v.len() * 9 / 10]);
+        skin::Range::new(fixed.min.min(p10.saturating_sub(3)).max(lo), fixed.max.max(p90.saturating_add(3)).min(hi))
+    };
+    let gate = SkinParams { cr: range(&mut cr, base.cr, GATE_CR), cb: range(&mut cb, base.cb, GATE_CB), ..base };
+    // The mask with morphology on the face and 4 px around it (what the
+    // open/close reads), as on the whole frame.
+    let grown = Rect::new(face.x - 4, face.y - 4, w + 8, h + 8).clip(frame.width, frame.height);
+    let mut crop = Vec::with_capacity(3 * (grown.width * grown.height) as usize);
+    for y in grown.y..grown.y + grown.height {
+        for x in grown.x..grown.x + grown.width {
+            let (r, g, b) = px(x, y);
+            crop.extend_from_slice(&[r, g, b]);
+        }
+    }
+    let (cw, ch) = (grown.width as u32, grown.height as u32);
+    let mask = skin::cpu::skin_mask(&crop, cw, ch, &SkinParams { morphology: true, ..gate });
+    let inner = Rect::new(face.x - grown.x, face.y - grown.y, w, h);
+    let counts = backproject::cpu::histogram(&crop, cw, ch, inner, Some(&mask), hist)?;
+    let model = HsModel::from_counts(*hist, smoothed(&counts, hist))?;
+    Ok((gate, model))
+}
+
+/// Counts blurred by [1 2 1] along hue (circular) and saturation.
+fn smoothed(counts: &[u32], hist: &HistParams) -> Vec<u32> {
+    let (hb, sb) = (hist.hue_bins as usize, hist.sat_bins as usize);
+    let at = |h: usize, s: usize| counts.get(h * sb + s).copied().unwrap_or(0);
+    let mut out = vec![0; counts.len()];
+    for h in 0..hb {
+        for s in 0..sb {
+            let mut sum = 0;
+            for (dh, wh) in [(hb - 1, 1), (0, 2), (1, 1)] {
+                for (ds, ws) in [(-1i64, 1), (0, 2), (1, 1)] {
+                    let s2 = s as i64 + ds;
+                    if (0..sb as i64).contains(&s2) {
+                        sum += wh * ws * at((h + dh) % hb, s2 as usize);
+                    }
+                }
+            }
+            out[h * sb + s] = sum;
+        }
+    }
+    out
 }
 
 /// A frame's skin mask on the GPU and its binding to the frame.
@@ -245,7 +337,8 @@ pub struct GpuPerception {
     width: u32,
     height: u32,
     skin: Skin,
-    skin_params: SkinParams,
+    /// The tracking gate, fitted to the face ([`learn_face`]).
+    track_params: SkinParams,
     slots: [Slot; 2],
     /// The slot of the loaded frame.
     current: usize,
@@ -288,7 +381,7 @@ impl GpuPerception {
             width,
             height,
             skin,
-            skin_params,
+            track_params: skin_params.raw(),
             slots,
             current: 0,
             projector: BackProjector::new(gpu, HistParams::default())?,
@@ -344,7 +437,7 @@ impl GpuPerception {
         let raw = || slot.raw.as_ref().map(|r| &r.mask).ok_or_else(|| HostError::Invalid("no raw skin mask for this width".into()));
         match &self.projection {
             Projection::InPlace => {
-                self.projector.encode_skin_grid(gpu, enc, &slot.frame_gpu, &self.skin_params, &self.prob, grid)?;
+                self.projector.encode_skin_grid(gpu, enc, &slot.frame_gpu, &self.track_params, &self.prob, grid)?;
             }
             Projection::Bits => {
                 self.projector.encode_bits_grid(gpu, enc, &slot.frame_gpu, raw()?.mask_bits(), &self.prob, grid)?;
@@ -455,10 +548,15 @@ impl Perception for GpuPerception {
         self.faces.find(frame, skin, roi)
     }
 
-    fn learn(&mut self, face: Rect) -> Result<(), HostError> {
-        self.ensure_skin()?;
-        let slot = &self.slots[self.current];
-        self.projector.learn(&self.gpu, &slot.frame_gpu, Some(slot.skin.mask.buffer()), face)?;
+    fn learn(&mut self, frame: &Frame, face: Rect) -> Result<(), HostError> {
+        let (gate, model) = learn_face(frame, face, &HistParams::default())?;
+        self.projector.set_model(&self.gpu, model)?;
+        for slot in &mut self.slots {
+            if let Some(raw) = &mut slot.raw {
+                raw.mask.set_params(&self.gpu, &gate);
+            }
+        }
+        self.track_params = gate;
         Ok(())
     }
 
@@ -493,5 +591,36 @@ impl Perception for GpuPerception {
             self.upload(1 - self.current, next)?;
         }
         Ok(spread(request, head, hands, grid))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A warm face past the fixed skin box (Cr about 181) widens the gate to
+    /// hold it, within the cap; a hand one saturation bin away from the face
+    /// still back-projects; a grey wall does not.
+    #[test]
+    fn the_gate_and_model_fit_a_warm_face() {
+        let (w, h) = (64u32, 64u32);
+        let face_rgb = [244u8, 146, 100];
+        let hand_rgb = [236u8, 138, 93];
+        let mut rgb = vec![120u8; (w * h * 3) as usize];
+        for y in 0..h {
+            for x in 0..w {
+                let c = if x >= 16 && x < 48 && y < 40 { face_rgb } else if y >= 48 && x < 12 { hand_rgb } else { [120, 120, 124] };
+                rgb[3 * (y * w + x) as usize..][..3].copy_from_slice(&c);
+            }
+        }
+        let frame = Frame::new(0, 0.0, w, h, rgb).expect("frame");
+        let (gate, model) = learn_face(&frame, Rect::new(16, 0, 32, 40), &HistParams::default()).expect("learnt");
+        let [_, cr, _] = skin::cpu::ycrcb(face_rgb[0], face_rgb[1], face_rgb[2]);
+        assert!(cr > 173 && gate.cr.max >= cr && gate.cr.max <= GATE_CR.1, "Cr {cr}, gate {:?}", gate.cr);
+        let prob = backproject::cpu::back_project_skin(&frame.rgb, w, h, &model, &gate).expect("back-projection");
+        let at = |x: u32, y: u32| prob[(y * w + x) as usize];
+        assert_eq!(at(30, 20), 255, "the face");
+        assert!(at(5, 56) >= GRID_THRESHOLD, "the hand: {}", at(5, 56));
+        assert_eq!(at(56, 56), 0, "the wall");
     }
 }

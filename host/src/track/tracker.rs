@@ -84,8 +84,9 @@ pub trait Perception {
     /// Passes the camera's known roll to the face finder
     /// ([`super::perception::FaceFinder::set_upright`]).
     fn set_upright(&mut self, _turn: Option<f64>) {}
-    /// Learns the hue-saturation model from the face region, masked by skin.
-    fn learn(&mut self, face: Rect) -> Result<(), HostError>;
+    /// Fits the tracking's skin gate and hue-saturation model to the face
+    /// region of the loaded frame, `frame` ([`super::perception::learn_face`]).
+    fn learn(&mut self, frame: &Frame, face: Rect) -> Result<(), HostError>;
     /// Back-projects the loaded frame and runs the request. `next`, the
     /// frame that will be loaded next if known: a GPU perception uploads it
     /// while this frame's kernels run (two frames in flight).
@@ -465,8 +466,8 @@ impl Tracker {
         Some(centred(head.kf.position(), fw * 1.05, fh * 1.05))
     }
 
-    fn start_head(&mut self, p: &mut dyn Perception, face: Rect) -> Result<(), HostError> {
-        p.learn(face)?;
+    fn start_head(&mut self, p: &mut dyn Perception, frame: &Frame, face: Rect) -> Result<(), HostError> {
+        p.learn(frame, face)?;
         let c = DVec2::new(f64::from(face.x) + f64::from(face.width) / 2.0, f64::from(face.y) + f64::from(face.height) / 2.0);
         self.face = Some((f64::from(face.width), f64::from(face.height)));
         self.head = Some(PartTrack::new(c, face, self.config.head));
@@ -495,7 +496,7 @@ impl Tracker {
         if head_lost {
             let faces = p.faces(frame, None)?;
             if let Some(f) = faces.iter().max_by_key(|f| f.width * f.height) {
-                self.start_head(p, *f)?;
+                self.start_head(p, frame, *f)?;
                 self.hands = [None, None];
             }
         } else if self.config.redetect_every > 0 && self.frames.is_multiple_of(u64::from(self.config.redetect_every)) {
@@ -588,7 +589,7 @@ impl Tracker {
             if d > 0.5 * fw.max(fh) {
                 // The head went elsewhere: restart it there.
                 tracing::debug!(?f, "face re-detected away from the head; restarting the head");
-                self.start_head(p, *f)?;
+                self.start_head(p, frame, *f)?;
             }
         }
         Ok(())
@@ -642,9 +643,24 @@ impl Tracker {
             }
         }
         // Two hands on one blob: neither measurement tells which is which.
-        if let (Some(a), Some(b), Some(ta), Some(tb)) = (meas[0], meas[1], self.hands[0].as_ref(), self.hands[1].as_ref()) {
-            let size = 0.5 * (ta.w.max(ta.h) + tb.w.max(tb.h));
-            if (a.0 - b.0).length() < 0.5 * size || iou(&a.2.next_window, &b.2.next_window) > 0.4 {
+        // That includes a hand gone from sight where the other one is: it
+        // passed behind it (or under its arm), and comes out of that blob.
+        let behind = |seen: &(DVec2, f64, JobOutput), hidden: &PartTrack| {
+            let w = seen.2.next_window;
+            let (mx, my) = (w.width / 2, w.height / 2);
+            contains(&Window::new(w.x - mx, w.y - my, w.width + 2 * mx, w.height + 2 * my), hidden.kf.position())
+        };
+        let on_one = match (meas[0], meas[1], self.hands[0].as_ref(), self.hands[1].as_ref()) {
+            (Some(a), Some(b), Some(ta), Some(tb)) => {
+                let size = 0.5 * (ta.w.max(ta.h) + tb.w.max(tb.h));
+                ((a.0 - b.0).length() < 0.5 * size || iou(&a.2.next_window, &b.2.next_window) > 0.4).then(|| 0.5 * (a.0 + b.0))
+            }
+            (Some(a), None, Some(_), Some(tb)) => behind(&a, tb).then_some(a.0),
+            (None, Some(b), Some(ta), Some(_)) => behind(&b, ta).then_some(b.0),
+            _ => None,
+        };
+        if let (Some(c), Some(ta), Some(tb)) = (on_one, self.hands[0].as_ref(), self.hands[1].as_ref()) {
+            {
                 if self.merge.is_none() {
                     self.merge = Merge::start(ta, tb);
                     tracing::trace!(merge = ?self.merge, now = ?self.last_t, "hands merge");
@@ -654,7 +670,6 @@ impl Tracker {
                     t.state = PartState::Occluded;
                 }
                 // Put each hand where the blob says it is.
-                let c = 0.5 * (a.0 + b.0);
                 let blob = grid_blobs.iter().filter(|bl| contains(&bl.bbox, c)).min_by(|x, y| {
                     (x.centre - c).length().total_cmp(&(y.centre - c).length())
                 });
@@ -669,13 +684,13 @@ impl Tracker {
                 }
                 return;
             }
-            // They part: the right way round?
-            if let Some(merge) = self.merge
-                && !merge.in_order(a.0, b.0)
-            {
-                tracing::debug!(passed = merge.passed, "hands part: swapping the measurements");
-                meas.swap(0, 1);
-            }
+        }
+        // They part: the right way round?
+        if let (Some(a), Some(b), Some(merge)) = (meas[0], meas[1], self.merge)
+            && !merge.in_order(a.0, b.0)
+        {
+            tracing::debug!(passed = merge.passed, "hands part: swapping the measurements");
+            meas.swap(0, 1);
         }
         // Boxes measured while the hands' windows are apart are the hands' own.
         let apart = match (meas, &self.hands) {
@@ -795,14 +810,16 @@ impl Tracker {
         let candidates: Vec<&Blob> = grid_blobs
             .iter()
             .filter(|b| b.area >= min_area && b.area <= 4.0 * fw * fh)
-            // Below the top of the head, within arm's reach (~4.5 face heights).
-            .filter(|b| b.centre.y > f64::from(fb.y) && (b.centre - head).length() < 5.0 * fh)
+            // Below the top of the head, within arm's reach: hands hanging
+            // at rest are about 0.75 m below the face, five to six face
+            // boxes (the cascade's box spans brows to mouth, 0.13-0.15 m).
+            .filter(|b| b.centre.y > f64::from(fb.y) && (b.centre - head).length() < 7.0 * fh)
             .collect();
         for i in need {
             // Right hand (i = 0) on the image's left.
             let side = if i == 0 { -1.0 } else { 1.0 };
             let last = self.hands[i].as_ref().map(|t| t.kf.position());
-            let rest = head + DVec2::new(side * 1.6 * fw, 3.5 * fh);
+            let rest = head + DVec2::new(side * 1.6 * fw, 4.5 * fh);
             let target = last.unwrap_or(rest);
             let best = candidates
                 .iter()
