@@ -15,7 +15,8 @@
 //!    the face is `occluded` and coasts (its velocity decays: a hand that
 //!    stops at the ear stays there); two hands on one blob are `occluded`
 //!    and placed on it from its spread, crossing or touching told apart by
-//!    whether their separation dips (`Merge`); the head is held at
+//!    whether their separation dips (`Merge`), and so is a hand gone from
+//!    sight next to the other (behind it); the head is held at
 //!    its prediction while a hand touches it;
 //! 4. hands not yet acquired (or lost) are taken from grid blobs left and
 //!    right of the body, below the head; the person's right hand is the one
@@ -660,30 +661,28 @@ impl Tracker {
             _ => None,
         };
         if let (Some(c), Some(ta), Some(tb)) = (on_one, self.hands[0].as_ref(), self.hands[1].as_ref()) {
-            {
-                if self.merge.is_none() {
-                    self.merge = Merge::start(ta, tb);
-                    tracing::trace!(merge = ?self.merge, now = ?self.last_t, "hands merge");
-                }
-                for t in self.hands.iter_mut().flatten() {
-                    t.hold = Hold::Hand;
-                    t.state = PartState::Occluded;
-                }
-                // Put each hand where the blob says it is.
-                let blob = grid_blobs.iter().filter(|bl| contains(&bl.bbox, c)).min_by(|x, y| {
-                    (x.centre - c).length().total_cmp(&(y.centre - c).length())
-                });
-                if let (Some(merge), Some(bl)) = (self.merge.as_mut(), blob) {
-                    let sep = merge.observe(bl, self.last_t.unwrap_or_default());
-                    let [pr, pl] = merge.place(bl.centre, sep);
-                    // Placed, not measured: no velocity comes of it.
-                    if let [Some(r), Some(l)] = &mut self.hands {
-                        r.kf.reset(pr);
-                        l.kf.reset(pl);
-                    }
-                }
-                return;
+            if self.merge.is_none() {
+                self.merge = Merge::start(ta, tb);
+                tracing::trace!(merge = ?self.merge, now = ?self.last_t, "hands merge");
             }
+            for t in self.hands.iter_mut().flatten() {
+                t.hold = Hold::Hand;
+                t.state = PartState::Occluded;
+            }
+            // Put each hand where the blob says it is.
+            let blob = grid_blobs.iter().filter(|bl| contains(&bl.bbox, c)).min_by(|x, y| {
+                (x.centre - c).length().total_cmp(&(y.centre - c).length())
+            });
+            if let (Some(merge), Some(bl)) = (self.merge.as_mut(), blob) {
+                let sep = merge.observe(bl, self.last_t.unwrap_or_default());
+                let [pr, pl] = merge.place(bl.centre, sep);
+                // Placed, not measured: no velocity comes of it.
+                if let [Some(r), Some(l)] = &mut self.hands {
+                    r.kf.reset(pr);
+                    l.kf.reset(pl);
+                }
+            }
+            return;
         }
         // They part: the right way round?
         if let (Some(a), Some(b), Some(merge)) = (meas[0], meas[1], self.merge)
