@@ -41,6 +41,8 @@ pub struct Request {
     pub hands: [Option<Window>; 2],
     /// The face box to clear for the hands and the grid.
     pub face_mask: Option<Rect>,
+    /// A hand's box to clear for the head: the one hand touching the face.
+    pub hand_mask: Option<Rect>,
     /// Regions of interest: when any is given, the back-projection (and so
     /// the grid and CAMshift) sees only the pixels inside them, the rest as
     /// 0; none: the whole frame.
@@ -528,8 +530,15 @@ impl Tracker {
                 self.hands[i].as_ref().map(|t| centred(t.kf.position(), t.w.clamp(0.4 * fw, 2.0 * fw), t.h.clamp(0.4 * fh, 2.0 * fh)))
             }),
             face_mask: self.face_mask(),
+            hand_mask: None,
             regions: [None; 3],
         };
+        let touching_before = self.touching();
+        if let [i] = touching_before[..]
+            && let Some(h) = self.hands[i].as_ref()
+        {
+            request.hand_mask = Some(centred(h.kf.position(), h.w + 4.0, h.h + 4.0));
+        }
         let all_tracked = self.head.as_ref().is_some_and(|h| h.state == PartState::Tracked)
             && self.hands.iter().all(|t| t.as_ref().is_some_and(|t| t.state == PartState::Tracked && matches!(t.hold, Hold::None)));
         if self.config.roi_margin > 0.0 && all_tracked {
@@ -543,16 +552,11 @@ impl Tracker {
 
         // 3. Hands first: the head is held while a hand touches it.
         self.update_hands(&m, &request, &grid_blobs);
-        let touching = self.face_box().is_some_and(|fb| {
-            self.hands.iter().flatten().any(|h| {
-                // CAMshift measures the head over its window grown by its
-                // tolerance: a hand that close already pulls the head.
-                let m = camshift::CAMSHIFT_TOLERANCE + 4;
-                let grown = Window::new(fb.x - m, fb.y - m, fb.width + 2 * m, fb.height + 2 * m);
-                iou(&centred(h.kf.position(), h.w, h.h), &grown) > 0.0 || h.hold == Hold::Face
-            })
-        });
-        self.update_head(&m, touching);
+        // The head is held while a hand touches it, unless that hand alone
+        // does and was cleared from the head's window.
+        let touching = self.touching();
+        let cleared = request.hand_mask.is_some() && touching.len() == 1 && touching == touching_before;
+        self.update_head(&m, !touching.is_empty() && !cleared);
 
         // 4. Part merged hands, acquire missing ones, from the grid.
         self.separate_hands(&grid_blobs);
@@ -570,6 +574,23 @@ impl Tracker {
             world: None,
             mcs: None,
         })
+    }
+
+    /// The hands touching the face: within the head's CAMshift reach, or
+    /// hidden by the face.
+    fn touching(&self) -> Vec<usize> {
+        let Some(fb) = self.face_box() else { return Vec::new() };
+        // CAMshift measures the head over its window grown by its
+        // tolerance: a hand that close already pulls the head.
+        let m = camshift::CAMSHIFT_TOLERANCE + 4;
+        let grown = Window::new(fb.x - m, fb.y - m, fb.width + 2 * m, fb.height + 2 * m);
+        (0..2)
+            .filter(|&i| {
+                self.hands[i]
+                    .as_ref()
+                    .is_some_and(|h| iou(&centred(h.kf.position(), h.w, h.h), &grown) > 0.0 || h.hold == Hold::Face)
+            })
+            .collect()
     }
 
     fn redetect(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<(), HostError> {
