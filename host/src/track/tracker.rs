@@ -16,8 +16,9 @@
 //!    stops at the ear stays there); two hands on one blob are `occluded`
 //!    and placed on it from its spread, crossing or touching told apart by
 //!    whether their separation dips (`Merge`), and so is a hand gone from
-//!    sight next to the other (behind it); the head is held at
-//!    its prediction while a hand touches it;
+//!    sight next to the other (behind it); the head is measured with a
+//!    hand touching it cleared from its window (`Request::hand_mask`), and
+//!    held at its prediction while both hands touch it;
 //! 4. hands not yet acquired (or lost) are taken from grid blobs left and
 //!    right of the body, below the head; the person's right hand is the one
 //!    on the image's left.
@@ -550,7 +551,7 @@ impl Tracker {
         // The grid's skin blobs, once for the frame: merges, parting, acquisition.
         let grid_blobs = blobs(&m.grid, (m.grid.cell * m.grid.cell / 4).max(1));
 
-        // 3. Hands first: the head is held while a hand touches it.
+        // 3. Hands first: whether one touches the head decides how the head is measured.
         self.update_hands(&m, &request, &grid_blobs);
         // The head is held while a hand touches it, unless that hand alone
         // does and was cleared from the head's window.
