@@ -204,10 +204,9 @@ const GATE_CB: (u8, u8) = (70, 135);
 /// photographed in warm light can sit past the fixed skin box (Cr above
 /// 173). So the gate is the skin box grown to hold the middle 80 % of the
 /// face's chromatic pixels (their Cr and Cb, 3 levels more on each side,
-/// within [`GATE_CR`] and [`GATE_CB`]). The hue-saturation model starts
-/// from the face pixels inside that gate (with the open/close), smoothed by
-/// one bin each way ([`smoothed`]) so that a hand a little more or less
-/// saturated than the face still back-projects.
+/// within [`GATE_CR`] and [`GATE_CB`]). The hue-saturation model is learnt
+/// from the face pixels inside that gate (with the open/close), unsmoothed:
+/// spreading it by a bin lit up yellow and beige walls behind the hands.
 pub fn learn_face(frame: &Frame, face: Rect, hist: &HistParams) -> Result<(SkinParams, HsModel), HostError> {
     let face = face.clip(frame.width, frame.height);
     if face.is_empty() {
@@ -216,7 +215,7 @@ pub fn learn_face(frame: &Frame, face: Rect, hist: &HistParams) -> Result<(SkinP
     let (w, h) = (face.width, face.height);
     let px = |x: i32, y: i32| {
         let i = 3 * (y as usize * frame.width as usize + x as usize);
-        (frame.rgb[i], frame.rgb[i + 1], frame.rgb[i + 2])
+        frame.rgb.get(i..i + 3).map_or((0, 0, 0), |p| (p[0], p[1], p[2]))
     };
     // The face's middle: cheeks, nose and mouth, not the hair or background at its corners.
     let (mut cr, mut cb) = (Vec::new(), Vec::new());
@@ -255,30 +254,8 @@ pub fn learn_face(frame: &Frame, face: Rect, hist: &HistParams) -> Result<(SkinP
     let mask = skin::cpu::skin_mask(&crop, cw, ch, &SkinParams { morphology: true, ..gate });
     let inner = Rect::new(face.x - grown.x, face.y - grown.y, w, h);
     let counts = backproject::cpu::histogram(&crop, cw, ch, inner, Some(&mask), hist)?;
-    let model = HsModel::from_counts(*hist, smoothed(&counts, hist))?;
+    let model = HsModel::from_counts(*hist, counts)?;
     Ok((gate, model))
-}
-
-/// Counts blurred by [1 2 1] along hue (circular) and saturation.
-fn smoothed(counts: &[u32], hist: &HistParams) -> Vec<u32> {
-    let (hb, sb) = (hist.hue_bins as usize, hist.sat_bins as usize);
-    let at = |h: usize, s: usize| counts.get(h * sb + s).copied().unwrap_or(0);
-    let mut out = vec![0; counts.len()];
-    for h in 0..hb {
-        for s in 0..sb {
-            let mut sum = 0;
-            for (dh, wh) in [(hb - 1, 1), (0, 2), (1, 1)] {
-                for (ds, ws) in [(-1i64, 1), (0, 2), (1, 1)] {
-                    let s2 = s as i64 + ds;
-                    if (0..sb as i64).contains(&s2) {
-                        sum += wh * ws * at((h + dh) % hb, s2 as usize);
-                    }
-                }
-            }
-            out[h * sb + s] = sum;
-        }
-    }
-    out
 }
 
 /// A frame's skin mask on the GPU and its binding to the frame.
@@ -609,13 +586,13 @@ mod tests {
     use super::*;
 
     /// A warm face past the fixed skin box (Cr about 181) widens the gate to
-    /// hold it, within the cap; a hand one saturation bin away from the face
-    /// still back-projects; a grey wall does not.
+    /// hold it, within the cap; a hand of its hue and saturation, a little
+    /// darker and also past the fixed box, back-projects; a grey wall does not.
     #[test]
     fn the_gate_and_model_fit_a_warm_face() {
         let (w, h) = (64u32, 64u32);
         let face_rgb = [244u8, 146, 100];
-        let hand_rgb = [236u8, 138, 93];
+        let hand_rgb = [232u8, 139, 95];
         let mut rgb = vec![120u8; (w * h * 3) as usize];
         for y in 0..h {
             for x in 0..w {
@@ -630,6 +607,8 @@ mod tests {
         let prob = backproject::cpu::back_project_skin(&frame.rgb, w, h, &model, &gate).expect("back-projection");
         let at = |x: u32, y: u32| prob[(y * w + x) as usize];
         assert_eq!(at(30, 20), 255, "the face");
+        let [_, hand_cr, _] = skin::cpu::ycrcb(hand_rgb[0], hand_rgb[1], hand_rgb[2]);
+        assert!(hand_cr > 173, "the hand is past the fixed box: Cr {hand_cr}");
         assert!(at(5, 56) >= GRID_THRESHOLD, "the hand: {}", at(5, 56));
         assert_eq!(at(56, 56), 0, "the wall");
     }
