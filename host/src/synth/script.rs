@@ -536,8 +536,9 @@ impl Timeline {
                         return Err(bad(format!("gesture {} ({g:?}): behind_m must be in 0..0.3 m, got {behind_m}", i + 1)));
                     }
                     let (r_x, l_x) = match front {
+                        HandSel::Right => (d, d - behind_m),
                         HandSel::Left => (d - behind_m, d),
-                        _ => (d, d - behind_m),
+                        HandSel::Both => return Err(bad(format!("gesture {} ({g:?}): front must be right or left", i + 1))),
                     };
                     let z = body.shoulder_z - 0.25;
                     let r_start = DVec3::new(r_x, -0.22, z);
@@ -637,6 +638,12 @@ mod tests {
             .and_then(|s| Timeline::compile(&s, &Body::default()))
             .unwrap_err();
         assert!(e.to_string().contains("cycles"), "{e}");
+        for (bad, what) in [("front = \"both\"", "front must be right or left"), ("behind_m = 0.5", "behind_m must be in 0..0.3")] {
+            let e = Script::from_toml(&format!("[[gesture]]\nkind = \"cross\"\n{bad}\n"), "cross.toml")
+                .and_then(|s| Timeline::compile(&s, &Body::default()))
+                .unwrap_err();
+            assert!(e.to_string().contains(what), "{e}");
+        }
     }
 
     #[test]
