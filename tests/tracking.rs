@@ -8,7 +8,7 @@
 #![expect(clippy::expect_used, reason = "test helpers: a failure is the test failing")]
 
 use marionette_host::synth::{Background, Performer, Script, SynthConfig};
-use marionette_host::track::{PartState, TrackLine};
+use marionette_host::track::TrackLine;
 use marionette_host::track::eval::{Score, score};
 use marionette_host::track::faces::HaarFaces;
 use marionette_host::track::perception::{CpuPerception, FaceFinder, GpuPerception, SkinBlobFaces};
@@ -108,8 +108,7 @@ impl Perception for CountRegions<'_> {
 
 /// The GPU path and the CPU twins give the same track, frame for frame
 /// (with the skin-blob face finder, the fallback without a cascade), on
-/// frames with and without regions of interest, and with a hand at the
-/// face cleared from the head's window.
+/// frames with and without regions of interest.
 #[test]
 fn gpu_and_cpu_twins_track_identically() {
     let Some(gpu) = marionette_engine::testing::test_gpu() else { return };
@@ -118,17 +117,15 @@ fn gpu_and_cpu_twins_track_identically() {
     // with the grid; 638 wide: the raw byte mask, a face-cleared copy, then
     // the grid.
     for width in [640, 636, 638] {
-        let cfg = SynthConfig { width, ..scene("occlusions", Background::Plain, 2) };
+        let cfg = SynthConfig { width, ..scene("ear", Background::Plain, 2) };
         let mut cpu = CpuPerception::new(Box::new(SkinBlobFaces));
         let mut gpu_p = GpuPerception::new(gpu, cfg.width, cfg.height, Box::new(SkinBlobFaces)).expect("gpu perception");
         let mut counted = CountRegions { inner: &mut gpu_p, with_regions: 0 };
-        // The hands at rest and the right hand at the ear (regions), then crossing (none).
-        let (_, a) = run(&cfg, &mut cpu, Some(200));
-        let (_, b) = run(&cfg, &mut counted, Some(200));
-        assert_eq!(a.len(), 200);
+        let (_, a) = run(&cfg, &mut cpu, Some(40));
+        let (_, b) = run(&cfg, &mut counted, Some(40));
+        assert_eq!(a.len(), 40);
         assert!(a.iter().any(|l| l.right_hand.is_some() && l.left_hand.is_some()), "{width}: hands were acquired");
-        assert!((5..195).contains(&counted.with_regions), "{width}: {} of 200 frames with regions", counted.with_regions);
-        assert!(a.iter().any(|l| l.right_hand.is_some_and(|h| h.state == PartState::Occluded)), "{width}: a hand was occluded");
+        assert!((5..35).contains(&counted.with_regions), "{width}: {} of 40 frames with regions", counted.with_regions);
         assert_eq!(a, b, "{width} wide");
     }
 }

@@ -80,7 +80,7 @@ fn face_jobs(request: &Request, criteria: &Criteria) -> (Vec<Job>, Vec<Job>) {
 }
 
 /// The CAMshift jobs of a request, head first, and the rectangle each reads
-/// as zero (the face, for the hands; a hand touching the face, for the head).
+/// as zero (the face, for the hands).
 struct GpuJobs {
     jobs: Vec<Job>,
     excluded: Vec<Option<Rect>>,
@@ -89,7 +89,7 @@ struct GpuJobs {
 impl GpuJobs {
     fn new(request: &Request, criteria: &Criteria) -> Self {
         let (head, hands) = face_jobs(request, criteria);
-        let excluded = head.iter().map(|_| request.hand_mask).chain(hands.iter().map(|_| request.face_mask)).collect();
+        let excluded = head.iter().map(|_| None).chain(hands.iter().map(|_| request.face_mask)).collect();
         Self { jobs: head.into_iter().chain(hands).collect(), excluded }
     }
 }
@@ -171,17 +171,7 @@ impl Perception for CpuPerception {
         let mut counts = vec![0; shape.len()];
         cells::cpu::count_cells(&masked, shape, GRID_THRESHOLD, &mut counts)?;
         let (head_jobs, hand_jobs) = face_jobs(request, criteria);
-        let cleared;
-        let head_prob = match request.hand_mask {
-            Some(r) => {
-                let mut p = prob.clone();
-                cells::cpu::clear_rects(&mut p, w, &[[r.x, r.y, r.width, r.height]]);
-                cleared = p;
-                &cleared
-            }
-            None => &prob,
-        };
-        let head = head_jobs.iter().map(|j| camshift::cpu::run_job(head_prob, w, h, j)).collect::<Result<Vec<_>, _>>()?;
+        let head = head_jobs.iter().map(|j| camshift::cpu::run_job(&prob, w, h, j)).collect::<Result<Vec<_>, _>>()?;
         let hands = hand_jobs.iter().map(|j| camshift::cpu::run_job(&masked, w, h, j)).collect::<Result<Vec<_>, _>>()?;
         Ok(spread(request, head, hands, Grid { cell: CELL, cols: shape.cols, rows: shape.rows, counts }))
     }

@@ -16,9 +16,8 @@
 //!    stops at the ear stays there); two hands on one blob are `occluded`
 //!    and placed on it from its spread, crossing or touching told apart by
 //!    whether their separation dips (`Merge`), and so is a hand gone from
-//!    sight next to the other (behind it); the head is measured with a
-//!    hand touching it cleared from its window (`Request::hand_mask`), and
-//!    held at its prediction while both hands touch it;
+//!    sight next to the other (behind it); the head is held at its
+//!    prediction while a hand touches it;
 //! 4. hands not yet acquired (or lost) are taken from grid blobs left and
 //!    right of the body, below the head; the person's right hand is the one
 //!    on the image's left.
@@ -42,8 +41,6 @@ pub struct Request {
     pub hands: [Option<Window>; 2],
     /// The face box to clear for the hands and the grid.
     pub face_mask: Option<Rect>,
-    /// A hand's box to clear for the head: the one hand touching the face.
-    pub hand_mask: Option<Rect>,
     /// Regions of interest: when any is given, the back-projection (and so
     /// the grid and CAMshift) sees only the pixels inside them, the rest as
     /// 0; none: the whole frame.
@@ -531,15 +528,8 @@ impl Tracker {
                 self.hands[i].as_ref().map(|t| centred(t.kf.position(), t.w.clamp(0.4 * fw, 2.0 * fw), t.h.clamp(0.4 * fh, 2.0 * fh)))
             }),
             face_mask: self.face_mask(),
-            hand_mask: None,
             regions: [None; 3],
         };
-        let touching_before = self.touching();
-        if let [i] = touching_before[..]
-            && let Some(h) = self.hands[i].as_ref()
-        {
-            request.hand_mask = Some(centred(h.kf.position(), h.w + 4.0, h.h + 4.0));
-        }
         let all_tracked = self.head.as_ref().is_some_and(|h| h.state == PartState::Tracked)
             && self.hands.iter().all(|t| t.as_ref().is_some_and(|t| t.state == PartState::Tracked && matches!(t.hold, Hold::None)));
         if self.config.roi_margin > 0.0 && all_tracked {
@@ -551,13 +541,18 @@ impl Tracker {
         // The grid's skin blobs, once for the frame: merges, parting, acquisition.
         let grid_blobs = blobs(&m.grid, (m.grid.cell * m.grid.cell / 4).max(1));
 
-        // 3. Hands first: whether one touches the head decides how the head is measured.
+        // 3. Hands first: the head is held while a hand touches it.
         self.update_hands(&m, &request, &grid_blobs);
-        // The head is held while a hand touches it, unless that hand alone
-        // does and was cleared from the head's window.
-        let touching = self.touching();
-        let cleared = request.hand_mask.is_some() && touching.len() == 1 && touching == touching_before;
-        self.update_head(&m, !touching.is_empty() && !cleared);
+        let touching = self.face_box().is_some_and(|fb| {
+            self.hands.iter().flatten().any(|h| {
+                // CAMshift measures the head over its window grown by its
+                // tolerance: a hand that close already pulls the head.
+                let m = camshift::CAMSHIFT_TOLERANCE + 4;
+                let grown = Window::new(fb.x - m, fb.y - m, fb.width + 2 * m, fb.height + 2 * m);
+                iou(&centred(h.kf.position(), h.w, h.h), &grown) > 0.0 || h.hold == Hold::Face
+            })
+        });
+        self.update_head(&m, touching);
 
         // 4. Part merged hands, acquire missing ones, from the grid.
         self.separate_hands(&grid_blobs);
@@ -575,23 +570,6 @@ impl Tracker {
             world: None,
             mcs: None,
         })
-    }
-
-    /// The hands touching the face: within the head's CAMshift reach, or
-    /// hidden by the face.
-    fn touching(&self) -> Vec<usize> {
-        let Some(fb) = self.face_box() else { return Vec::new() };
-        // CAMshift measures the head over its window grown by its
-        // tolerance: a hand that close already pulls the head.
-        let m = camshift::CAMSHIFT_TOLERANCE + 4;
-        let grown = Window::new(fb.x - m, fb.y - m, fb.width + 2 * m, fb.height + 2 * m);
-        (0..2)
-            .filter(|&i| {
-                self.hands[i]
-                    .as_ref()
-                    .is_some_and(|h| iou(&centred(h.kf.position(), h.w, h.h), &grown) > 0.0 || h.hold == Hold::Face)
-            })
-            .collect()
     }
 
     fn redetect(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<(), HostError> {
