@@ -14,6 +14,7 @@
 
 use marionette_engine::backproject::{self, BackProjection, BackProjector, GridCount, HistParams, HsModel};
 use marionette_engine::camshift::{self, CamShift, Criteria, Job, JobOutput};
+use marionette_engine::cascade;
 use marionette_engine::cells::{self, Cells, GridShape, RectMask};
 use marionette_engine::skin::{self, Skin, SkinMask, SkinParams};
 use marionette_engine::{wgpu, Gpu, GpuFrame};
@@ -233,13 +234,7 @@ pub fn learn_face(frame: &Frame, face: Rect, hist: &HistParams) -> Result<(SkinP
     // The mask with morphology on the face and 4 px around it (what the
     // open/close reads), as on the whole frame.
     let grown = Rect::new(face.x - 4, face.y - 4, w + 8, h + 8).clip(frame.width, frame.height);
-    let mut crop = Vec::with_capacity(3 * (grown.width * grown.height) as usize);
-    for y in grown.y..grown.y + grown.height {
-        for x in grown.x..grown.x + grown.width {
-            let (r, g, b) = px(x, y);
-            crop.extend_from_slice(&[r, g, b]);
-        }
-    }
+    let crop = cascade::crop(&frame.rgb, frame.width, 3, [grown.x, grown.y, grown.width, grown.height])?;
     let (cw, ch) = (grown.width as u32, grown.height as u32);
     let mask = skin::cpu::skin_mask(&crop, cw, ch, &SkinParams { morphology: true, ..gate });
     let inner = Rect::new(face.x - grown.x, face.y - grown.y, w, h);
@@ -526,7 +521,7 @@ impl Perception for GpuPerception {
     }
 
     fn learn(&mut self, frame: &Frame, face: Rect) -> Result<(), HostError> {
-        let (gate, model) = learn_face(frame, face, &HistParams::default())?;
+        let (gate, model) = learn_face(frame, face, self.projector.params())?;
         self.projector.set_model(&self.gpu, model)?;
         for slot in &mut self.slots {
             if let Some(raw) = &mut slot.raw {
