@@ -284,9 +284,8 @@ fn default_split(args: &Args, options: &GpuOptions) -> anyhow::Result<Option<Vec
 
 /// `X,Y,W,H` -> a rect.
 fn parse_rect(s: &str) -> Result<cascade::Rect, String> {
-    let v: Vec<i32> = s.split(',').map(|p| p.trim().parse::<i32>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e}"))?;
-    match v.as_slice() {
-        [x, y, w, h] if *w > 0 && *h > 0 => Ok([*x, *y, *w, *h]),
+    match super::numbers::<i32, 4>(s, "X,Y,W,H")? {
+        [x, y, w, h] if w > 0 && h > 0 => Ok([x, y, w, h]),
         _ => Err(format!("{s:?}: expected X,Y,W,H with W, H > 0")),
     }
 }

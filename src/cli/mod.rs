@@ -84,3 +84,13 @@ pub fn init_logging(verbose: u8) {
 pub fn one_line(e: &anyhow::Error) -> String {
     e.chain().map(|c| c.to_string()).collect::<Vec<_>>().join(": ")
 }
+
+/// `N` comma-separated numbers (a clap value parser's core); `want` names
+/// them in the error, e.g. "X,Y,W,H in pixels".
+fn numbers<T: std::str::FromStr, const N: usize>(s: &str, want: &str) -> Result<[T; N], String>
+where
+    T::Err: std::fmt::Display,
+{
+    let v: Vec<T> = s.split(',').map(|p| p.trim().parse::<T>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e} (want {want})"))?;
+    v.try_into().map_err(|_| format!("{s:?}: want {N} numbers {want}"))
+}

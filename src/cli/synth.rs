@@ -189,14 +189,12 @@ pub fn run(a: Args) -> anyhow::Result<()> {
 
 /// `X,Y,W,H` in pixels.
 fn parse_box(s: &str) -> Result<[u32; 4], String> {
-    let v: Vec<u32> = s.split(',').map(|p| p.trim().parse::<u32>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e} (want X,Y,W,H in pixels)"))?;
-    v.try_into().map_err(|_| format!("{s:?}: want four numbers X,Y,W,H"))
+    super::numbers(s, "X,Y,W,H in pixels")
 }
 
 /// `X,Y,Z` in metres.
 fn parse_offset(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|e| format!("{s:?}: {e} (want X,Y,Z in metres)"))?;
-    v.try_into().map_err(|_| format!("{s:?}: want three numbers X,Y,Z"))
+    super::numbers(s, "X,Y,Z in metres")
 }
 
 /// The calibration a user of this camera would have (see `--calib`).
