@@ -13,7 +13,7 @@ use marionette_host::track::eval::{Score, score};
 use marionette_host::track::faces::HaarFaces;
 use marionette_host::track::perception::{CpuPerception, FaceFinder, GpuPerception, SkinBlobFaces};
 use marionette_engine::camshift::Criteria;
-use marionette_host::track::tracker::{Measurement, Perception, Rect, Request, Tracker, TrackerConfig};
+use marionette_host::track::tracker::{Measurement, Perception, Rect, Request, Search, Tracker, TrackerConfig};
 
 fn run(cfg: &SynthConfig, perception: &mut dyn Perception, frames: Option<u64>) -> (Vec<TrackLine>, Vec<TrackLine>) {
     let performer = Performer::new(cfg.clone()).expect("performer");
@@ -71,6 +71,9 @@ fn hand_to_ear_keeps_both_hands() {
     let head = &s.parts["head"];
     let (hm, h95) = (head.mean_error_px.expect("head seen"), head.p95_error_px.expect("head seen"));
     assert!(hm <= 3.0 && h95 <= 8.0, "head error mean {hm:.2} px, p95 {h95:.2} px");
+    // The hand at the ear pulls CAMshift off the head; the face detector
+    // still finds the face beside it.
+    assert!(head.tracked_share >= 0.95, "head tracked on {:.1} % of the frames", 100.0 * head.tracked_share);
     for (name, p) in [("right", rh), ("left", lh)] {
         let mean = p.mean_error_px.expect("visible frames");
         assert!(mean <= 4.0, "{name} hand mean error {mean:.2} px");
@@ -89,8 +92,8 @@ impl Perception for CountRegions<'_> {
     fn load(&mut self, frame: &marionette_host::Frame) -> Result<(), marionette_host::HostError> {
         self.inner.load(frame)
     }
-    fn faces(&mut self, frame: &marionette_host::Frame, roi: Option<Rect>) -> Result<Vec<Rect>, marionette_host::HostError> {
-        self.inner.faces(frame, roi)
+    fn faces(&mut self, frame: &marionette_host::Frame, search: Search) -> Result<Vec<Rect>, marionette_host::HostError> {
+        self.inner.faces(frame, search)
     }
     fn learn(&mut self, frame: &marionette_host::Frame, face: Rect) -> Result<(), marionette_host::HostError> {
         self.inner.learn(frame, face)
@@ -125,7 +128,7 @@ fn gpu_and_cpu_twins_track_identically() {
         let (_, b) = run(&cfg, &mut counted, Some(40));
         assert_eq!(a.len(), 40);
         assert!(a.iter().any(|l| l.right_hand.is_some() && l.left_hand.is_some()), "{width}: hands were acquired");
-        assert!((5..35).contains(&counted.with_regions), "{width}: {} of 40 frames with regions", counted.with_regions);
+        assert!((3..=37).contains(&counted.with_regions), "{width}: {} of 40 frames with regions (at least 3 each way)", counted.with_regions);
         assert_eq!(a, b, "{width} wide");
     }
 }
@@ -147,12 +150,16 @@ fn crossing_hands_keep_their_identities() {
 
 /// The acceptance for one scene: over the frames where a part is
 /// visible, mean centre error <= 3 px (head) and <= 4 px (hands), 95th
-/// percentile <= 8 px; no identity swap; an occluded hand within 15 px of
-/// the truth while occluded; re-acquired within 5 frames of separation.
+/// percentile <= 8 px, and `tracked` on at least 95 % of them; no identity
+/// swap; an occluded hand within 15 px of the truth while occluded;
+/// re-acquired within 5 frames of separation.
 fn assert_acceptance(what: &str, s: &Score) {
     let head = &s.parts["head"];
     let (hm, h95) = (head.mean_error_px.expect("head seen"), head.p95_error_px.expect("head seen"));
     assert!(hm <= 3.0 && h95 <= 8.0, "{what}: head error mean {hm:.2} px, p95 {h95:.2} px");
+    for (name, p) in &s.parts {
+        assert!(p.tracked_share >= 0.95, "{what}: {name} tracked on {:.1} % of its visible frames", 100.0 * p.tracked_share);
+    }
     for name in ["right_hand", "left_hand"] {
         let p = &s.parts[name];
         let (m, p95) = (p.mean_error_px.expect("hand seen"), p.p95_error_px.expect("hand seen"));
@@ -166,6 +173,36 @@ fn assert_acceptance(what: &str, s: &Score) {
             "{what}: {name} re-acquired after {:?} frames",
             p.reacquire_frames
         );
+    }
+}
+
+/// A performer this project did not draw: a photographed face (its hands
+/// in its cheeks' colour), a photo behind, lens distortion, the crossings
+/// script (arms crossed and held, either hand in front, 6 and 3 cm apart).
+/// The hand behind the other arm keeps its identity.
+#[test]
+fn arms_crossed_on_a_photographed_performer() {
+    let Some(shared) = marionette_engine::testing::shared_dir() else { return };
+    let faces = shared.join("faces/images");
+    let cfg = SynthConfig {
+        face: Some(faces.join("fr_obama.png")),
+        face_box: Some([342, 59, 300, 405]),
+        background_image: Some(faces.join("sk_gravel.png")),
+        distance_m: 2.67,
+        camera_height_m: 1.02,
+        pitch_deg: 7.3,
+        roll_deg: -4.0,
+        lens_k: [-0.206, 0.042],
+        ..scene("crossings", Background::Plain, 112)
+    };
+    let s = scored(&cfg);
+    let (rh, lh) = (&s.parts["right_hand"], &s.parts["left_hand"]);
+    assert!(rh.occluded_frames > 30 && lh.occluded_frames > 30, "the script must hide each hand: {rh:?} {lh:?}");
+    assert_eq!(rh.identity_swaps + lh.identity_swaps, 0, "{rh:?} {lh:?}");
+    for (name, p) in [("right", rh), ("left", lh)] {
+        let (m, p95) = (p.mean_error_px.expect("hand seen"), p.p95_error_px.expect("hand seen"));
+        assert!(m <= 4.0 && p95 <= 8.0, "{name} hand error mean {m:.2} px, p95 {p95:.2} px");
+        assert!(p.tracked_share >= 0.95, "{name} hand tracked on {:.1} % of its visible frames", 100.0 * p.tracked_share);
     }
 }
 

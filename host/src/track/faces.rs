@@ -22,7 +22,7 @@ use marionette_engine::cascade::{self, Cascade, DetectParams};
 use marionette_engine::pyramid::cpu::gray_pixel;
 
 use super::perception::{FaceFinder, SkinBlobFaces};
-use super::tracker::Rect;
+use super::tracker::{Rect, Search};
 use crate::{Frame, HostError};
 
 /// Faces by a Haar (or LBP) cascade, checked against the skin mask.
@@ -119,7 +119,8 @@ impl FaceFinder for HaarFaces {
         self.upright = turn;
     }
 
-    fn find(&mut self, frame: &Frame, skin: &[u8], roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+    fn find(&mut self, frame: &Frame, skin: &[u8], search: Search) -> Result<Vec<Rect>, HostError> {
+        let roi = search.roi;
         let (w, h) = (frame.width, frame.height);
         let area = roi.unwrap_or(Rect::new(0, 0, w as i32, h as i32)).clip(w, h);
         if area.is_empty() {
@@ -149,11 +150,17 @@ impl FaceFinder for HaarFaces {
         // Upright, or turned upright where the camera's roll is known (a
         // turn under a degree would change nothing but OpenCV parity).
         let first = self.upright.filter(|t| t.abs() >= 1.0).unwrap_or(0.0);
-        let found = if first == 0.0 {
-            self.detect(&self.gray, &self.skin, aw, ah, gated, self.params.min_neighbors)
-        } else {
-            self.turned(first, aw, ah, gated, self.params.min_neighbors)
+        // A face of a known size: only the scales that hold it.
+        let params = match search.size {
+            Some((fw, fh)) => DetectParams {
+                min_size: ((fw * 4 / 5).max(self.params.min_size.0), (fh * 4 / 5).max(self.params.min_size.1)),
+                max_size: Some((fw * 5 / 4 + 1, fh * 5 / 4 + 1)),
+                ..self.params
+            },
+            None => self.params,
         };
+        let found =
+            if first == 0.0 { self.detect(&self.gray, &self.skin, aw, ah, gated, &params) } else { self.turned(first, aw, ah, gated, &params) };
         let mut faces = self.keep(&found?, area, skin, w, h, first);
         // One turn a search, round the list: a tilted face is found within
         // as many frames as there are turns, and a frame with no face at
@@ -161,7 +168,8 @@ impl FaceFinder for HaarFaces {
         if faces.is_empty() && roi.is_none() && !self.turns.is_empty() {
             let deg = self.turns[self.next_turn % self.turns.len()];
             self.next_turn = (self.next_turn + 1) % self.turns.len();
-            let found = self.turned(deg, aw, ah, gated, self.turned_min_neighbors.max(self.params.min_neighbors));
+            let min_neighbors = self.turned_min_neighbors.max(self.params.min_neighbors);
+            let found = self.turned(deg, aw, ah, gated, &DetectParams { min_neighbors, ..self.params });
             faces = self.keep(&found?, area, skin, w, h, deg);
             if !faces.is_empty() {
                 tracing::debug!(deg, "face found in the frame turned");
@@ -176,29 +184,27 @@ impl FaceFinder for HaarFaces {
 
 impl HaarFaces {
     /// The cascade's faces on the area turned by `deg`.
-    fn turned(&mut self, deg: f64, aw: u32, ah: u32, gated: bool, min_neighbors: u32) -> Result<Vec<cascade::Rect>, HostError> {
+    fn turned(&mut self, deg: f64, aw: u32, ah: u32, gated: bool, params: &DetectParams) -> Result<Vec<cascade::Rect>, HostError> {
         let mut g = std::mem::take(&mut self.turned_gray);
         let mut m = std::mem::take(&mut self.turned_skin);
         super::turn::turn(&self.gray, aw, ah, 1, deg, &mut g)?;
         if gated {
             super::turn::turn(&self.skin, aw, ah, 1, deg, &mut m)?;
         }
-        let found = self.detect(&g, &m, aw, ah, gated, min_neighbors);
+        let found = self.detect(&g, &m, aw, ah, gated, params);
         (self.turned_gray, self.turned_skin) = (g, m);
         found
     }
 
-    /// The cascade's faces on a gray area (and its skin mask, gated), with
-    /// `min_neighbors` for the grouping.
-    fn detect(&self, gray: &[u8], skin: &[u8], aw: u32, ah: u32, gated: bool, min_neighbors: u32) -> Result<Vec<cascade::Rect>, HostError> {
-        let params = DetectParams { min_neighbors, ..self.params };
+    /// The cascade's faces on a gray area (and its skin mask, gated).
+    fn detect(&self, gray: &[u8], skin: &[u8], aw: u32, ah: u32, gated: bool, params: &DetectParams) -> Result<Vec<cascade::Rect>, HostError> {
         Ok(if gated {
             let integral = marionette_engine::skin::cpu::byte_integral(skin, aw, ah);
             let min_256 = cascade::SkinGate::new(self.gate)?.min_256();
             let counts = cascade::cpu::SkinCounts { integral: &integral, width: aw, min_256 };
-            cascade::cpu::detect_gated(&self.cascade, gray, aw, ah, &params, &counts)?
+            cascade::cpu::detect_gated(&self.cascade, gray, aw, ah, params, &counts)?
         } else {
-            cascade::cpu::detect(&self.cascade, gray, aw, ah, &params)?
+            cascade::cpu::detect(&self.cascade, gray, aw, ah, params)?
         })
     }
 

@@ -19,7 +19,7 @@ use marionette_engine::cells::{self, Cells, GridShape, RectMask};
 use marionette_engine::skin::{self, Skin, SkinMask, SkinParams};
 use marionette_engine::{wgpu, Gpu, GpuFrame};
 
-use super::tracker::{Grid, Measurement, Perception, Rect, Request};
+use super::tracker::{Grid, Measurement, Perception, Rect, Request, Search};
 use crate::{Frame, HostError};
 
 /// Grid cell size, px.
@@ -29,7 +29,7 @@ pub const GRID_THRESHOLD: u8 = 32;
 
 /// Finds faces in a frame: the Haar cascade, or a fallback.
 pub trait FaceFinder: std::fmt::Debug {
-    fn find(&mut self, frame: &Frame, skin: &[u8], roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
+    fn find(&mut self, frame: &Frame, skin: &[u8], search: Search) -> Result<Vec<Rect>, HostError>;
     /// The turn (degrees, as [`super::turn::turn`]) that makes a person
     /// standing upright in the world upright in the frame, where the
     /// camera's roll is known (an IMU); `None` where it is not. Finders that
@@ -49,7 +49,8 @@ impl FaceFinder for SkinBlobFaces {
         "skin-blob"
     }
 
-    fn find(&mut self, frame: &Frame, skin: &[u8], roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+    fn find(&mut self, frame: &Frame, skin: &[u8], search: Search) -> Result<Vec<Rect>, HostError> {
+        let roi = search.roi;
         let shape = GridShape::new(frame.width, frame.height, CELL)?;
         let mut counts = vec![0; shape.len()];
         cells::cpu::count_cells(skin, shape, 1, &mut counts)?;
@@ -145,10 +146,10 @@ impl Perception for CpuPerception {
         self.faces.set_upright(turn);
     }
 
-    fn faces(&mut self, _frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+    fn faces(&mut self, _frame: &Frame, search: Search) -> Result<Vec<Rect>, HostError> {
         // The CPU twins keep the loaded frame (they need its pixels anyway).
         let (f, skin) = frame_and_skin(&self.frame, &mut self.skin, &self.skin_params)?;
-        self.faces.find(f, skin, roi)
+        self.faces.find(f, skin, search)
     }
 
     fn learn(&mut self, _frame: &Frame, face: Rect) -> Result<(), HostError> {
@@ -508,7 +509,7 @@ impl Perception for GpuPerception {
         self.faces.set_upright(turn);
     }
 
-    fn faces(&mut self, frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError> {
+    fn faces(&mut self, frame: &Frame, search: Search) -> Result<Vec<Rect>, HostError> {
         if !self.slots[self.current].holds(frame) {
             return Err(HostError::Invalid(format!("faces asked of frame {}, which is not the loaded one", frame.index)));
         }
@@ -517,7 +518,7 @@ impl Perception for GpuPerception {
             self.skin_cpu = Some(self.ensure_skin()?.read_mask(&gpu)?);
         }
         let skin = self.skin_cpu.as_deref().ok_or_else(|| HostError::Invalid("no skin mask".into()))?;
-        self.faces.find(frame, skin, roi)
+        self.faces.find(frame, skin, search)
     }
 
     fn learn(&mut self, frame: &Frame, face: Rect) -> Result<(), HostError> {
@@ -581,7 +582,7 @@ mod tests {
         let mut rgb = vec![120u8; (w * h * 3) as usize];
         for y in 0..h {
             for x in 0..w {
-                let c = if x >= 16 && x < 48 && y < 40 { face_rgb } else if y >= 48 && x < 12 { hand_rgb } else { [120, 120, 124] };
+                let c = if (16..48).contains(&x) && y < 40 { face_rgb } else if y >= 48 && x < 12 { hand_rgb } else { [120, 120, 124] };
                 rgb[3 * (y * w + x) as usize..][..3].copy_from_slice(&c);
             }
         }

@@ -16,14 +16,17 @@
 //!    stops at the ear stays there); two hands on one blob are `occluded`
 //!    and placed on it from its spread, crossing or touching told apart by
 //!    whether their separation dips (`Merge`), and so is a hand gone from
-//!    sight next to the other (behind it); the head is held at its
-//!    prediction while a hand touches it;
+//!    sight next to the other (behind it); a hand gone from sight within a
+//!    forearm of the other is behind the other arm and coasts where it
+//!    went; a hand's measurement leaves out the skin-coloured background
+//!    (what no part held at the last whole-frame look); while a hand
+//!    touches the head, the face detector measures the head;
 //! 4. hands not yet acquired (or lost) are taken from grid blobs left and
 //!    right of the body, below the head; the person's right hand is the one
 //!    on the image's left.
 
 use glam::DVec2;
-use marionette_engine::camshift::{self, Criteria, JobOutput, Window};
+use marionette_engine::camshift::{self, Criteria, JobOutput, RotatedBox, Window};
 
 use super::{Kalman, KalmanTuning, PartBox, PartState, TrackLine};
 use crate::{Frame, HostError};
@@ -63,6 +66,16 @@ pub struct Grid {
     pub counts: Vec<u32>,
 }
 
+/// Where faces are looked for, and at what size.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Search {
+    /// Only inside this region; `None`: the whole frame.
+    pub roi: Option<Rect>,
+    /// Only faces of about this size (w, h): 0.8 to 1.25 times it. `None`:
+    /// any size.
+    pub size: Option<(u32, u32)>,
+}
+
 /// What the engine measured.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Measurement {
@@ -79,9 +92,9 @@ pub trait Perception {
     /// ahead).
     fn load(&mut self, frame: &Frame) -> Result<(), HostError>;
     /// Faces in the loaded frame, `frame` (passed again, so that a GPU
-    /// perception need not keep a copy of its pixels), optionally only
-    /// inside `roi`.
-    fn faces(&mut self, frame: &Frame, roi: Option<Rect>) -> Result<Vec<Rect>, HostError>;
+    /// perception need not keep a copy of its pixels), where and at what
+    /// size `search` says.
+    fn faces(&mut self, frame: &Frame, search: Search) -> Result<Vec<Rect>, HostError>;
     /// Passes the camera's known roll to the face finder
     /// ([`super::perception::FaceFinder::set_upright`]).
     fn set_upright(&mut self, _turn: Option<f64>) {}
@@ -145,6 +158,10 @@ enum Hold {
     Hand,
     /// Nothing found: constant velocity until lost.
     Missing,
+    /// Gone from sight beside the other hand, which is in view: behind the
+    /// other arm (arms crossed). Coasts where it went, and is not lost
+    /// while it stays there.
+    Arm,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -157,8 +174,10 @@ struct PartTrack {
     state: PartState,
     hold: Hold,
     misses: u32,
-    /// Running mean of the measured mass (m00 of the CAMshift window).
+    /// Running mean of the measured mass (m00 of the CAMshift window),
+    /// and how many measurements it has seen.
     mass: f64,
+    measured: u32,
     /// The box (w, h, angle), position and velocity last measured while
     /// apart from the other hand (what a merge starts from).
     apart_box: (f64, f64, f64),
@@ -183,6 +202,7 @@ impl PartTrack {
             hold: Hold::None,
             misses: 0,
             mass: 0.0,
+            measured: 0,
             apart_box: (f64::from(window.width), f64::from(window.height), 0.0),
             apart_blob: None,
             apart_fix: centre,
@@ -205,10 +225,20 @@ pub struct Tracker {
     height: u32,
     /// The detected face box size (w, h), px: the head's scale.
     face: Option<(f64, f64)>,
+    /// The head's centre less the detected face box's centre, px: the
+    /// skin CAMshift measures spans forehead to chin, the box brows to
+    /// mouth.
+    face_offset: DVec2,
     head: Option<PartTrack>,
     hands: [Option<PartTrack>; 2],
     /// While both hands are on one blob.
     merge: Option<Merge>,
+    /// For each hand gone from sight, the skin in view then: it was none
+    /// of it, so it does not come back where only that skin is.
+    unseen: [Option<Seen>; 2],
+    /// The skin-coloured background: the skin of the last whole-frame grid
+    /// that no part's window held. A hand's measurement leaves it out.
+    background: Option<Seen>,
     last_t: Option<f64>,
     frames: u64,
 }
@@ -249,6 +279,9 @@ struct Merge {
     closing: f64,
     /// Each hand's offset across `u` from their midpoint at the merge.
     across: [f64; 2],
+    /// The merged blob's bounding box when last seen: parted hands come
+    /// out of it.
+    bbox: Option<Rect>,
 }
 
 impl Merge {
@@ -293,6 +326,7 @@ impl Merge {
             gap: sep.dot(u),
             closing: -v.dot(u),
             across: [(right.apart_fix - mid).dot(n), (left.apart_fix - mid).dot(n)],
+            bbox: None,
         })
     }
 
@@ -303,6 +337,7 @@ impl Merge {
         self.last_sep = d;
         self.seen += 1;
         self.last_t = t;
+        self.bbox = Some(blob.bbox);
         // Down to under half a hand, then up again by a quarter of one.
         self.passed = self.passed || (self.min_sep < 0.5 * self.hand && d > self.min_sep + 0.25 * self.hand);
         tracing::trace!(sep = d, min = self.min_sep, hand = self.hand, passed = self.passed, "merged hands");
@@ -371,6 +406,87 @@ struct Blob {
     /// Covariance (xx, xy, yy) of its pixels, px^2, from the cell counts
     /// (each cell's pixels spread uniformly over it).
     cov: [f64; 3],
+}
+
+/// The grid cells that held skin on one frame.
+#[derive(Debug, Clone)]
+struct Seen {
+    cols: u32,
+    rows: u32,
+    cell: u32,
+    on: Vec<bool>,
+}
+
+impl Seen {
+    fn new(grid: &Grid, min_count: u32) -> Self {
+        Self { cols: grid.cols, rows: grid.rows, cell: grid.cell, on: grid.counts.iter().map(|&n| n >= min_count).collect() }
+    }
+
+    fn fits(&self, grid: &Grid) -> bool {
+        (grid.cols, grid.rows, grid.cell) == (self.cols, self.rows, self.cell) && grid.cell > 0
+    }
+
+    /// Forgets the cells `r` touches.
+    fn clear(&mut self, r: &Rect) {
+        for i in cells_of(self.cols, self.rows, self.cell, r) {
+            if let Some(on) = self.on.get_mut(i) {
+                *on = false;
+            }
+        }
+    }
+
+    fn at(&self, i: usize) -> bool {
+        self.on.get(i).copied().unwrap_or(false)
+    }
+
+    /// Whether nearly all (80 %) of the skin in `grid` within `r` was skin
+    /// then too.
+    fn holds(&self, grid: &Grid, min_count: u32, r: &Rect) -> bool {
+        if !self.fits(grid) {
+            return false;
+        }
+        let (mut now, mut then) = (0u32, 0u32);
+        for i in cells_of(grid.cols, grid.rows, grid.cell, r) {
+            if grid.counts.get(i).is_some_and(|&n| n >= min_count) {
+                now += 1;
+                then += u32::from(self.at(i));
+            }
+        }
+        now > 0 && 5 * then >= 4 * now
+    }
+
+    /// Within `r`, the skin pixels of `grid` in cells that were not skin
+    /// then, and those in cells that were: (count, centre) of the first,
+    /// count of the second.
+    fn split(&self, grid: &Grid, min_count: u32, r: &Rect) -> Option<(f64, DVec2, f64)> {
+        if !self.fits(grid) {
+            return None;
+        }
+        let (mut new, mut old, mut sum) = (0.0, 0.0, DVec2::ZERO);
+        let cell = f64::from(grid.cell);
+        for i in cells_of(grid.cols, grid.rows, grid.cell, r) {
+            let Some(&n) = grid.counts.get(i).filter(|&&n| n >= min_count) else { continue };
+            let n = f64::from(n);
+            if self.at(i) {
+                old += n;
+            } else {
+                let (c, row) = ((i % grid.cols as usize) as f64, (i / grid.cols as usize) as f64);
+                new += n;
+                sum += n * DVec2::new((c + 0.5) * cell - 0.5, (row + 0.5) * cell - 0.5);
+            }
+        }
+        Some((new, if new > 0.0 { sum / new } else { DVec2::ZERO }, old))
+    }
+}
+
+/// The indices of the cells of a `cols` x `rows` grid of `cell`-pixel
+/// cells that the rectangle `r` touches.
+fn cells_of(cols: u32, rows: u32, cell: u32, r: &Rect) -> impl Iterator<Item = usize> {
+    let c = cell.max(1) as i32;
+    let (c0, r0) = ((r.x.max(0) / c), (r.y.max(0) / c));
+    let c1 = ((r.x + r.width + c - 1) / c).clamp(0, cols as i32);
+    let r1 = ((r.y + r.height + c - 1) / c).clamp(0, rows as i32);
+    (r0..r1).flat_map(move |row| (c0..c1).map(move |col| row as usize * cols as usize + col as usize))
 }
 
 /// Variance of a blob's pixels along the unit vector `u`.
@@ -452,7 +568,20 @@ pub fn grid_blobs(grid: &Grid, min_count: u32) -> Vec<(Rect, f64)> {
 
 impl Tracker {
     pub fn new(width: u32, height: u32, config: TrackerConfig) -> Self {
-        Self { config, width, height, face: None, head: None, hands: [None, None], merge: None, last_t: None, frames: 0 }
+        Self {
+            config,
+            width,
+            height,
+            face: None,
+            face_offset: DVec2::ZERO,
+            head: None,
+            hands: [None, None],
+            merge: None,
+            unseen: [None, None],
+            background: None,
+            last_t: None,
+            frames: 0,
+        }
     }
 
     /// The face box around the head's current estimate.
@@ -471,6 +600,7 @@ impl Tracker {
         p.learn(frame, face)?;
         let c = DVec2::new(f64::from(face.x) + f64::from(face.width) / 2.0, f64::from(face.y) + f64::from(face.height) / 2.0);
         self.face = Some((f64::from(face.width), f64::from(face.height)));
+        self.face_offset = DVec2::ZERO;
         self.head = Some(PartTrack::new(c, face, self.config.head));
         Ok(())
     }
@@ -495,10 +625,12 @@ impl Tracker {
         // The head: detect when missing or lost; re-detect now and then.
         let head_lost = self.head.as_ref().is_none_or(|h| h.state == PartState::Lost);
         if head_lost {
-            let faces = p.faces(frame, None)?;
+            let faces = p.faces(frame, Search::default())?;
             if let Some(f) = faces.iter().max_by_key(|f| f.width * f.height) {
                 self.start_head(p, frame, *f)?;
                 self.hands = [None, None];
+                self.unseen = [None, None];
+                self.background = None;
             }
         } else if self.config.redetect_every > 0 && self.frames.is_multiple_of(u64::from(self.config.redetect_every)) {
             self.redetect(p, frame)?;
@@ -515,7 +647,7 @@ impl Tracker {
         for hand in self.hands.iter_mut().flatten() {
             match hand.hold {
                 Hold::Face => hand.kf.coast(dt),
-                Hold::Hand => hand.kf.coast(dt),
+                Hold::Hand | Hold::Arm => hand.kf.coast(dt),
                 _ => hand.kf.predict(dt),
             }
         }
@@ -532,17 +664,29 @@ impl Tracker {
         };
         let all_tracked = self.head.as_ref().is_some_and(|h| h.state == PartState::Tracked)
             && self.hands.iter().all(|t| t.as_ref().is_some_and(|t| t.state == PartState::Tracked && matches!(t.hold, Hold::None)));
-        if self.config.roi_margin > 0.0 && all_tracked {
+        // The whole frame now and then all the same: the background is
+        // looked at again.
+        let refresh = self.config.redetect_every > 0 && self.frames.is_multiple_of(u64::from(self.config.redetect_every));
+        if self.config.roi_margin > 0.0 && all_tracked && !refresh {
             let (mx, my) = ((self.config.roi_margin * fw).round() as i32, (self.config.roi_margin * fh).round() as i32);
             let grown = |w: Window| Window::new(w.x - mx, w.y - my, w.width + 2 * mx, w.height + 2 * my);
             request.regions = [request.head.map(grown), request.hands[0].map(grown), request.hands[1].map(grown)];
         }
         let m = p.measure(&request, &self.config.criteria, next)?;
         // The grid's skin blobs, once for the frame: merges, parting, acquisition.
-        let grid_blobs = blobs(&m.grid, (m.grid.cell * m.grid.cell / 4).max(1));
+        let min_count = (m.grid.cell * m.grid.cell / 4).max(1);
+        let grid_blobs = blobs(&m.grid, min_count);
 
-        // 3. Hands first: the head is held while a hand touches it.
-        self.update_hands(&m, &request, &grid_blobs);
+        // 3. Hands first: a hand touching the head decides how it is measured.
+        self.update_hands(&m, &request, &grid_blobs, min_count);
+        let whole_frame = request.regions.iter().all(Option::is_none);
+        for (hand, unseen) in self.hands.iter().zip(self.unseen.iter_mut()) {
+            match hand.map(|t| t.hold) {
+                Some(Hold::None) => *unseen = None,
+                Some(Hold::Missing) if unseen.is_none() && whole_frame => *unseen = Some(Seen::new(&m.grid, min_count)),
+                _ => {}
+            }
+        }
         let touching = self.face_box().is_some_and(|fb| {
             self.hands.iter().flatten().any(|h| {
                 // CAMshift measures the head over its window grown by its
@@ -552,14 +696,20 @@ impl Tracker {
                 iou(&centred(h.kf.position(), h.w, h.h), &grown) > 0.0 || h.hold == Hold::Face
             })
         });
-        self.update_head(&m, touching);
+        // A hand at the head pulls CAMshift off it; the face detector still
+        // finds the face beside the hand.
+        let face_seen = if touching { self.face_near_head(p, frame)?.map(|f| DVec2::from(f.center()) + self.face_offset) } else { None };
+        self.update_head(&m, touching, face_seen);
 
         // 4. Part merged hands, acquire missing ones, from the grid.
         self.separate_hands(&grid_blobs);
         if !self.hands.iter().all(|h| h.as_ref().is_some_and(|t| t.hold == Hold::Hand)) {
             self.merge = None;
         }
-        self.acquire_hands(&grid_blobs);
+        self.acquire_hands(&grid_blobs, &m.grid, min_count);
+        if whole_frame {
+            self.background = Some(self.unclaimed(&m.grid, min_count));
+        }
 
         Ok(TrackLine {
             frame: frame.index,
@@ -572,33 +722,68 @@ impl Tracker {
         })
     }
 
-    fn redetect(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<(), HostError> {
-        let (Some(fb), Some((fw, fh))) = (self.face_box(), self.face) else { return Ok(()) };
+    /// The skin cells of `grid` that no part holds: outside the head's
+    /// window grown by half, and farther from a hand than a hand's length
+    /// (its box may have grown onto the background).
+    fn unclaimed(&self, grid: &Grid, min_count: u32) -> Seen {
+        let mut seen = Seen::new(grid, min_count);
+        let Some((fw, fh)) = self.face else { return seen };
+        if let Some(h) = self.head.as_ref() {
+            seen.clear(&centred(h.kf.position(), 1.5 * h.w.max(fw), 1.5 * h.h.max(fh)));
+        }
+        let reach = 1.5 * fw.max(fh);
+        for t in self.hands.iter().flatten().filter(|t| t.state != PartState::Lost) {
+            seen.clear(&centred(t.kf.position(), reach, reach));
+        }
+        seen
+    }
+
+    /// The faces found within a face box of the head, nearest first;
+    /// `sized`: only faces about as large as the head's.
+    fn faces_near_head(&self, p: &mut dyn Perception, frame: &Frame, sized: bool) -> Result<Vec<Rect>, HostError> {
+        let (Some(fb), Some(head)) = (self.face_box(), self.head.as_ref()) else { return Ok(Vec::new()) };
         let roi = Window::new(fb.x - fb.width, fb.y - fb.height, fb.width * 3, fb.height * 3).clip(self.width, self.height);
         if roi.is_empty() {
-            return Ok(());
+            return Ok(Vec::new());
         }
-        let faces = p.faces(frame, Some(roi))?;
-        let here = self.head.as_ref().map(|h| h.kf.position()).unwrap_or_default();
-        let near = faces.iter().min_by(|a, b| {
-            let da = (DVec2::from(a.center()) - here).length();
-            let db = (DVec2::from(b.center()) - here).length();
-            da.total_cmp(&db)
-        });
-        if let Some(f) = near {
-            let d = (DVec2::from(f.center()) - here).length();
-            if d > 0.5 * fw.max(fh) {
-                // The head went elsewhere: restart it there.
-                tracing::debug!(?f, "face re-detected away from the head; restarting the head");
-                self.start_head(p, frame, *f)?;
-            }
+        let here = head.kf.position();
+        let size = self.face.filter(|_| sized).map(|(w, h)| (w.round() as u32, h.round() as u32));
+        let mut faces = p.faces(frame, Search { roi: Some(roi), size })?;
+        faces.sort_by(|a, b| (DVec2::from(a.center()) - here).length().total_cmp(&(DVec2::from(b.center()) - here).length()));
+        Ok(faces)
+    }
+
+    /// The face found where the head is (within half a face), if any.
+    fn face_near_head(&self, p: &mut dyn Perception, frame: &Frame) -> Result<Option<Rect>, HostError> {
+        let (Some(head), Some((fw, fh))) = (self.head.as_ref(), self.face) else { return Ok(None) };
+        let here = head.kf.position() - self.face_offset;
+        Ok(self.faces_near_head(p, frame, true)?.into_iter().next().filter(|f| (DVec2::from(f.center()) - here).length() <= 0.5 * fw.max(fh)))
+    }
+
+    fn redetect(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<(), HostError> {
+        let Some((fw, fh)) = self.face else { return Ok(()) };
+        let Some(f) = self.faces_near_head(p, frame, false)?.into_iter().next() else { return Ok(()) };
+        let Some(head) = self.head.as_ref() else { return Ok(()) };
+        let d = DVec2::from(f.center()) - head.kf.position();
+        if d.length() > 0.5 * fw.max(fh) {
+            // The head went elsewhere: restart it there.
+            tracing::debug!(?f, "face re-detected away from the head; restarting the head");
+            self.start_head(p, frame, f)?;
+        } else if head.state == PartState::Tracked {
+            self.face_offset = if self.face_offset == DVec2::ZERO { -d } else { 0.8 * self.face_offset - 0.2 * d };
         }
         Ok(())
     }
 
-    fn update_head(&mut self, m: &Measurement, touching: bool) {
+    fn update_head(&mut self, m: &Measurement, touching: bool, face_seen: Option<DVec2>) {
         let (fw, fh) = self.face.unwrap_or((40.0, 48.0));
         let Some(head) = self.head.as_mut() else { return };
+        if let Some(c) = face_seen {
+            head.kf.update(c);
+            head.state = PartState::Tracked;
+            head.misses = 0;
+            return;
+        }
         let measured = m.head.as_ref().and_then(|o| o.rotated.map(|r| (r, o.moments.m00 as f64)));
         match measured {
             Some((r, mass)) if mass > 0.0 && !touching => {
@@ -629,9 +814,12 @@ impl Tracker {
         }
     }
 
-    fn update_hands(&mut self, m: &Measurement, request: &Request, grid_blobs: &[Blob]) {
+    fn update_hands(&mut self, m: &Measurement, request: &Request, grid_blobs: &[Blob], min_count: u32) {
         let now = self.last_t.unwrap_or_default();
         let face_mask = request.face_mask;
+        let min_pixels = self.face.map_or(0.0, |(fw, fh)| 0.5 * self.config.min_hand_area * fw * fh);
+        // A forearm's length: about two face boxes.
+        let arm_reach = self.face.map_or(0.0, |(fw, fh)| 2.0 * fw.max(fh));
         // Measured centres and masses.
         let mut meas: [Option<(DVec2, f64, JobOutput)>; 2] = [None, None];
         for (i, slot) in meas.iter_mut().enumerate() {
@@ -639,9 +827,35 @@ impl Tracker {
             let Some(r) = o.rotated else { continue };
             let mass = o.moments.m00 as f64;
             let ok = t.mass <= 0.0 || mass >= self.config.min_mass_ratio * t.mass;
-            if ok && mass > 0.0 {
-                *slot = Some((DVec2::new(f64::from(r.center[0]), f64::from(r.center[1])), mass, *o));
+            // A hand gone from sight does not come back on skin that was
+            // in view when it went (see `unseen`).
+            let on_seen = self.unseen[i].as_ref().is_some_and(|seen| seen.holds(&m.grid, min_count, &o.next_window));
+            if !(ok && mass > 0.0 && !on_seen) {
+                continue;
             }
+            let (mut c, mut mass, mut o) = (DVec2::new(f64::from(r.center[0]), f64::from(r.center[1])), mass, *o);
+            // CAMshift pulled onto skin-coloured background: the hand is the
+            // skin in its windows that the background did not have, with
+            // the box it had.
+            if let (Some(bg), Some(asked)) = (self.background.as_ref(), request.hands[i]) {
+                let w = o.next_window;
+                let x0 = w.x.min(asked.x);
+                let y0 = w.y.min(asked.y);
+                let both = Window::new(x0, y0, (w.x + w.width).max(asked.x + asked.width) - x0, (w.y + w.height).max(asked.y + asked.height) - y0);
+                if let Some((new, centre, old)) = bg.split(&m.grid, min_count, &both)
+                    && old > 0.25 * (old + new)
+                {
+                    if new < min_pixels {
+                        continue;
+                    }
+                    tracing::trace!(hand = i, ?c, ?centre, new, old, "hand measured off the background");
+                    c = centre;
+                    mass *= new / (new + old);
+                    o.rotated = Some(RotatedBox { center: [c.x as f32, c.y as f32], width: t.w as f32, height: t.h as f32, angle: t.angle as f32 });
+                    o.next_window = centred(c, t.window.width.into(), t.window.height.into());
+                }
+            }
+            *slot = Some((c, mass, o));
         }
         // Two hands on one blob: neither measurement tells which is which.
         // That includes a hand gone from sight where the other one is: it
@@ -704,7 +918,8 @@ impl Tracker {
             match measured {
                 Some((c, mass, o)) => {
                     let r = o.rotated.unwrap_or_default();
-                    t.kf.update(c);
+                    let inn = t.kf.update(c);
+                    tracing::trace!(hand = i, innovation = inn.length(), t = now, mass, usual = t.mass, "hand measured");
                     t.w = f64::from(r.width).max(4.0);
                     t.h = f64::from(r.height).max(4.0);
                     t.angle = f64::from(r.angle);
@@ -732,8 +947,12 @@ impl Tracker {
                     t.state = PartState::Tracked;
                     // The usual mass, learnt away from the face only.
                     let near_face = face_mask.is_some_and(|f| iou(&o.next_window, &f) > 0.0);
-                    if !near_face {
+                    // Not from a hand partly covered, or joined to something
+                    // skin-coloured: its usual mass would follow them.
+                    let usual = t.measured < 5 || (0.6..1.6).contains(&(mass / t.mass));
+                    if !near_face && usual {
                         t.mass = if t.mass > 0.0 { 0.8 * t.mass + 0.2 * mass } else { mass };
+                        t.measured += 1;
                     }
                 }
                 None => {
@@ -747,6 +966,10 @@ impl Tracker {
                         t.state = PartState::Occluded;
                         t.misses = 0;
                     } else if t.hold == Hold::Hand {
+                        t.state = PartState::Occluded;
+                        t.misses += 1;
+                    } else if matches!(t.hold, Hold::None | Hold::Arm) && centres[1 - i].is_some_and(|o| (o - p).length() < arm_reach) {
+                        t.hold = Hold::Arm;
                         t.state = PartState::Occluded;
                         t.misses += 1;
                     } else {
@@ -772,10 +995,18 @@ impl Tracker {
         }
         let centre = 0.5 * (a.kf.position() + b.kf.position());
         let min_area = self.config.min_hand_area * fw * fh;
+        // Parted hands come out of the merged blob: each within a hand of
+        // where it was (a skin-coloured thing nearby in the background is
+        // not a hand that parted).
+        let from = self.merge.and_then(|m| {
+            let g = m.hand.ceil() as i32;
+            m.bbox.map(|b| Window::new(b.x - g, b.y - g, b.width + 2 * g, b.height + 2 * g))
+        });
         let mut near: Vec<Blob> = grid_blobs
             .iter()
             .copied()
             .filter(|bl| bl.area >= min_area && !contains(&fb, bl.centre) && (bl.centre - centre).length() < 3.0 * fw.max(fh))
+            .filter(|bl| from.is_none_or(|r| contains(&r, bl.centre)))
             .collect();
         if near.len() < 2 {
             return;
@@ -797,7 +1028,7 @@ impl Tracker {
         }
     }
 
-    fn acquire_hands(&mut self, grid_blobs: &[Blob]) {
+    fn acquire_hands(&mut self, grid_blobs: &[Blob], grid: &Grid, min_count: u32) {
         let (Some(fb), Some((fw, fh))) = (self.face_box(), self.face) else { return };
         let need: Vec<usize> =
             (0..2).filter(|&i| self.hands[i].as_ref().is_none_or(|t| t.state == PartState::Lost)).collect();
@@ -820,9 +1051,11 @@ impl Tracker {
             let last = self.hands[i].as_ref().map(|t| t.kf.position());
             let rest = head + DVec2::new(side * 1.6 * fw, 4.5 * fh);
             let target = last.unwrap_or(rest);
+            let unseen = self.unseen[i].as_ref();
             let best = candidates
                 .iter()
                 .filter(|b| (b.centre.x - head.x) * side > 0.25 * fw)
+                .filter(|b| unseen.is_none_or(|seen| !seen.holds(grid, min_count, &b.bbox)))
                 // Not a blob a live hand (kept, or acquired just above) sits on.
                 .filter(|b| !self.hands.iter().flatten().any(|t| t.state != PartState::Lost && contains(&centred(t.kf.position(), t.w * 1.5, t.h * 1.5), b.centre)))
                 .min_by(|a, b| (a.centre - target).length().total_cmp(&(b.centre - target).length()));
@@ -853,6 +1086,65 @@ mod tests {
         assert_eq!(b[0].bbox, Window::new(0, 0, 8, 8));
         assert_eq!(b[0].area, 32.0);
         assert_eq!(b[1].bbox, Window::new(16, 8, 8, 8));
+    }
+
+    #[test]
+    fn seen_skin_holds_only_where_nearly_all_skin_was_there_then() {
+        let mut g = Grid { cell: 4, cols: 10, rows: 10, counts: vec![0; 100] };
+        for r in 2..6 {
+            for c in 2..6 {
+                g.counts[r * 10 + c] = 16;
+            }
+        }
+        let seen = Seen::new(&g, 4);
+        let over = Window::new(8, 8, 16, 16);
+        assert!(seen.holds(&g, 4, &over));
+        // Nothing there now: nothing to hold.
+        assert!(!seen.holds(&g, 4, &Window::new(28, 28, 8, 8)));
+        // A hand comes into view beside it: a third of the skin is new.
+        for r in 2..6 {
+            for c in 6..8 {
+                g.counts[r * 10 + c] = 16;
+            }
+        }
+        assert!(!seen.holds(&g, 4, &Window::new(8, 8, 24, 16)));
+        // Still held where only the old skin is; not on another grid.
+        assert!(seen.holds(&g, 4, &over));
+        let other = Grid { cell: 8, cols: 5, rows: 5, counts: vec![64; 25] };
+        assert!(!seen.holds(&other, 4, &over));
+    }
+
+    /// Two hands on one blob, and a skin-coloured blob beside it: they have
+    /// not parted until the merged blob itself splits.
+    #[test]
+    fn merged_hands_part_only_out_of_their_blob() {
+        let mut t = Tracker::new(200, 200, TrackerConfig::default());
+        t.face = Some((20.0, 20.0));
+        t.head = Some(PartTrack::new(DVec2::new(100.0, 30.0), Window::new(90, 20, 20, 20), t.config.head));
+        let hand = |x: f64| {
+            let mut h = PartTrack::new(DVec2::new(x, 120.0), Window::new(x as i32 - 6, 114, 12, 12), t.config.hand);
+            h.hold = Hold::Hand;
+            h
+        };
+        t.hands = [Some(hand(98.0)), Some(hand(102.0))];
+        let (r, l) = (t.hands[0].expect("right"), t.hands[1].expect("left"));
+        let mut merge = Merge::start(&r, &l).expect("a merge");
+        let blob = |x: f64, w: i32| Blob {
+            centre: DVec2::new(x, 120.0),
+            bbox: Window::new(x as i32 - w / 2, 112, w, 16),
+            area: f64::from(w * 16),
+            cov: [f64::from(w * w) / 12.0, 0.0, 21.0],
+        };
+        merge.observe(&blob(100.0, 20), 0.0);
+        t.merge = Some(merge);
+        // The distractor is within the old reach (3 faces) but not out of the blob.
+        t.separate_hands(&[blob(100.0, 20), blob(150.0, 16)]);
+        assert!(t.hands.iter().flatten().all(|h| h.hold == Hold::Hand), "parted onto the distractor");
+        t.separate_hands(&[blob(90.0, 12), blob(112.0, 12), blob(150.0, 16)]);
+        let [Some(r), Some(l)] = t.hands else { panic!("both hands") };
+        assert!(r.hold == Hold::None && l.hold == Hold::None);
+        let xs = [r.kf.position().x, l.kf.position().x];
+        assert!(xs.contains(&90.0) && xs.contains(&112.0), "parted to {xs:?}");
     }
 
     #[test]
