@@ -175,7 +175,7 @@ struct PartTrack {
     hold: Hold,
     misses: u32,
     /// Running mean of the measured mass (m00 of the CAMshift window),
-    /// and how many measurements it has seen.
+    /// and how many measurements it has learnt from.
     mass: f64,
     measured: u32,
     /// The box (w, h, angle), position and velocity last measured while
@@ -388,6 +388,11 @@ fn iou(a: &Window, b: &Window) -> f64 {
 fn centred(c: DVec2, w: f64, h: f64) -> Window {
     let (w, h) = (w.round().max(2.0), h.round().max(2.0));
     Window::new((c.x - w / 2.0).round() as i32, (c.y - h / 2.0).round() as i32, w as i32, h as i32)
+}
+
+/// `r` grown by `mx` on the left and right and `my` above and below.
+fn grown(r: &Rect, mx: i32, my: i32) -> Rect {
+    Window::new(r.x - mx, r.y - my, r.width + 2 * mx, r.height + 2 * my)
 }
 
 fn contains(r: &Rect, p: DVec2) -> bool {
@@ -669,8 +674,8 @@ impl Tracker {
         let refresh = self.config.redetect_every > 0 && self.frames.is_multiple_of(u64::from(self.config.redetect_every));
         if self.config.roi_margin > 0.0 && all_tracked && !refresh {
             let (mx, my) = ((self.config.roi_margin * fw).round() as i32, (self.config.roi_margin * fh).round() as i32);
-            let grown = |w: Window| Window::new(w.x - mx, w.y - my, w.width + 2 * mx, w.height + 2 * my);
-            request.regions = [request.head.map(grown), request.hands[0].map(grown), request.hands[1].map(grown)];
+            let grow = |w: Window| grown(&w, mx, my);
+            request.regions = [request.head.map(grow), request.hands[0].map(grow), request.hands[1].map(grow)];
         }
         let m = p.measure(&request, &self.config.criteria, next)?;
         // The grid's skin blobs, once for the frame: merges, parting, acquisition.
@@ -692,8 +697,7 @@ impl Tracker {
                 // CAMshift measures the head over its window grown by its
                 // tolerance: a hand that close already pulls the head.
                 let m = camshift::CAMSHIFT_TOLERANCE + 4;
-                let grown = Window::new(fb.x - m, fb.y - m, fb.width + 2 * m, fb.height + 2 * m);
-                iou(&centred(h.kf.position(), h.w, h.h), &grown) > 0.0 || h.hold == Hold::Face
+                iou(&centred(h.kf.position(), h.w, h.h), &grown(&fb, m, m)) > 0.0 || h.hold == Hold::Face
             })
         });
         // A hand at the head pulls CAMshift off it; the face detector still
@@ -738,31 +742,31 @@ impl Tracker {
         seen
     }
 
-    /// The faces found within a face box of the head, nearest first;
-    /// `sized`: only faces about as large as the head's.
-    fn faces_near_head(&self, p: &mut dyn Perception, frame: &Frame, sized: bool) -> Result<Vec<Rect>, HostError> {
-        let (Some(fb), Some(head)) = (self.face_box(), self.head.as_ref()) else { return Ok(Vec::new()) };
-        let roi = Window::new(fb.x - fb.width, fb.y - fb.height, fb.width * 3, fb.height * 3).clip(self.width, self.height);
+    /// The face found within a face box of the head that is nearest to
+    /// it; `sized`: only faces about as large as the head's.
+    fn nearest_face(&self, p: &mut dyn Perception, frame: &Frame, sized: bool) -> Result<Option<Rect>, HostError> {
+        let (Some(fb), Some(head)) = (self.face_box(), self.head.as_ref()) else { return Ok(None) };
+        let roi = grown(&fb, fb.width, fb.height).clip(self.width, self.height);
         if roi.is_empty() {
-            return Ok(Vec::new());
+            return Ok(None);
         }
         let here = head.kf.position();
         let size = self.face.filter(|_| sized).map(|(w, h)| (w.round() as u32, h.round() as u32));
-        let mut faces = p.faces(frame, Search { roi: Some(roi), size })?;
-        faces.sort_by(|a, b| (DVec2::from(a.center()) - here).length().total_cmp(&(DVec2::from(b.center()) - here).length()));
-        Ok(faces)
+        let faces = p.faces(frame, Search { roi: Some(roi), size })?;
+        let distance = |f: &Rect| (DVec2::from(f.center()) - here).length();
+        Ok(faces.into_iter().min_by(|a, b| distance(a).total_cmp(&distance(b))))
     }
 
     /// The face found where the head is (within half a face), if any.
     fn face_near_head(&self, p: &mut dyn Perception, frame: &Frame) -> Result<Option<Rect>, HostError> {
         let (Some(head), Some((fw, fh))) = (self.head.as_ref(), self.face) else { return Ok(None) };
         let here = head.kf.position() - self.face_offset;
-        Ok(self.faces_near_head(p, frame, true)?.into_iter().next().filter(|f| (DVec2::from(f.center()) - here).length() <= 0.5 * fw.max(fh)))
+        Ok(self.nearest_face(p, frame, true)?.filter(|f| (DVec2::from(f.center()) - here).length() <= 0.5 * fw.max(fh)))
     }
 
     fn redetect(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<(), HostError> {
         let Some((fw, fh)) = self.face else { return Ok(()) };
-        let Some(f) = self.faces_near_head(p, frame, false)?.into_iter().next() else { return Ok(()) };
+        let Some(f) = self.nearest_face(p, frame, false)? else { return Ok(()) };
         let Some(head) = self.head.as_ref() else { return Ok(()) };
         let d = DVec2::from(f.center()) - head.kf.position();
         if d.length() > 0.5 * fw.max(fh) {
@@ -863,7 +867,7 @@ impl Tracker {
         let behind = |seen: &(DVec2, f64, JobOutput), hidden: &PartTrack| {
             let w = seen.2.next_window;
             let (mx, my) = (w.width / 2, w.height / 2);
-            contains(&Window::new(w.x - mx, w.y - my, w.width + 2 * mx, w.height + 2 * my), hidden.kf.position())
+            contains(&grown(&w, mx, my), hidden.kf.position())
         };
         let on_one = match (meas[0], meas[1], self.hands[0].as_ref(), self.hands[1].as_ref()) {
             (Some(a), Some(b), Some(ta), Some(tb)) => {
@@ -1000,7 +1004,7 @@ impl Tracker {
         // not a hand that parted).
         let from = self.merge.and_then(|m| {
             let g = m.hand.ceil() as i32;
-            m.bbox.map(|b| Window::new(b.x - g, b.y - g, b.width + 2 * g, b.height + 2 * g))
+            m.bbox.map(|b| grown(&b, g, g))
         });
         let mut near: Vec<Blob> = grid_blobs
             .iter()
