@@ -8,6 +8,7 @@
 pub mod embed;
 pub mod error;
 pub mod frame;
+pub mod gestures;
 pub mod imu;
 pub mod mcs;
 pub mod pipeline;

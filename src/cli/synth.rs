@@ -24,9 +24,14 @@ pub struct Args {
     /// gesture plane; never the tilt (that comes from the IMU log).
     #[arg(long)]
     calib: Option<PathBuf>,
-    /// A builtin script (default, rest, circles, lines, wave, point, ear, cross, crossings, touch, occlusions, quick, one_raised) or a TOML file.
+    /// A builtin script (default, demo, vocabulary, vocabulary_left, idle, both_hands, rest, circles, lines, wave,
+    /// point, ear, mouth, cross, crossings, touch, occlusions, quick, one_raised) or a TOML file.
     #[arg(long, default_value = "default")]
     script: String,
+    /// Perform each gesture in the seed's own style: sizes, periods and
+    /// pointing directions vary within their classes.
+    #[arg(long)]
+    styled: bool,
     /// plain, textured or cluttered.
     #[arg(long, default_value = "plain")]
     background: Background,
@@ -137,6 +142,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         bump_deg: a.bump_deg,
         rest_offset_m: a.rest_offset.unwrap_or_default(),
         script: Script::load(&a.script)?,
+        styled: a.styled,
         imu_rate_hz: a.imu_rate,
         ..SynthConfig::default()
     };

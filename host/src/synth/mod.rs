@@ -150,6 +150,10 @@ pub struct SynthConfig {
     /// toward the camera, y outward, z up; mirrored for the left hand).
     pub rest_offset_m: [f64; 3],
     pub script: Script,
+    /// Each gesture performed in the seed's own style (sizes, periods,
+    /// pointing directions varied within their classes) instead of at its
+    /// nominal size and period.
+    pub styled: bool,
     /// Lateral sway of the upper body, metres (0 = still).
     pub body_sway_m: f64,
     /// v_cam = camera_from_imu * v_imu.
@@ -189,6 +193,7 @@ impl Default for SynthConfig {
             bump_deg: 0.0,
             rest_offset_m: [0.0; 3],
             script: Script::builtin("default").unwrap_or(Script { name: String::new(), gestures: Vec::new() }),
+            styled: false,
             body_sway_m: 0.0,
             camera_from_imu: DMat3::IDENTITY,
             imu_rate_hz: 200.0,
@@ -210,6 +215,7 @@ pub struct Scene {
     pub left: DVec3,
     pub sway: f64,
     pub label: String,
+    pub hand: Option<script::HandSel>,
 }
 
 /// The rendered person's shapes in image space (for drawing and truth).
@@ -335,7 +341,11 @@ impl Performer {
             rest_offset: DVec3::from_array(cfg.rest_offset_m),
             ..Body::default()
         };
-        let timeline = Timeline::compile(&cfg.script, &body)?;
+        let timeline = if cfg.styled {
+            Timeline::compile_styled(&cfg.script, &body, cfg.seed)?
+        } else {
+            Timeline::compile(&cfg.script, &body)?
+        };
         if timeline.phases.is_empty() {
             return Err(SynthError::Script { what: cfg.script.name.clone(), reason: "no gestures".into() });
         }
@@ -475,6 +485,7 @@ impl Performer {
             left: hands.left,
             sway,
             label: hands.label,
+            hand: hands.hand,
         })
     }
 
@@ -730,6 +741,7 @@ impl Performer {
                 mcs: None,
             },
             gesture: sc.label.clone(),
+            hand: sc.hand,
             camera: Some(TruthCamera {
                 distance_m: self.cfg.distance_m,
                 height_m: self.cfg.camera_height_m,

@@ -31,9 +31,14 @@ pub struct TruthCamera {
 pub struct TruthLine {
     #[serde(flatten)]
     pub track: TrackLine,
-    /// What the performer is doing: `rest`, `move`, `circle_large_slow`,
-    /// `line_vertical_small_fast`, `wave`, `point`, `speak_louder`, `cross`, `touch`, ...
+    /// What the performer is doing: a gesture of the vocabulary
+    /// (`circle_cw_large_slow`, `point`, `bye_bye`, ...), `both_` and a name
+    /// for both hands performing it, or `rest`, `move`, `fidget`, `cross`, `touch`.
     pub gesture: String,
+    /// The hand that performs `gesture`: "right", "left" or "both"; absent
+    /// for rest, moves and motions outside the vocabulary.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hand: Option<super::script::HandSel>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub camera: Option<TruthCamera>,
 }
