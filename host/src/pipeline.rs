@@ -70,11 +70,27 @@ pub struct Projection {
     pub tilt: Tilt,
     /// The person's distance D, fixed once known (file, or the first face).
     distance: Option<f64>,
+    /// The face azimuth theta_CF, averaged over the face detections so far
+    /// (exponentially, a quarter each); `None` before the first.
+    theta_cf: Option<f64>,
 }
 
 impl Projection {
     pub fn new(calibration: Calibration, tilt: Tilt) -> Self {
-        Self { distance: calibration.person_distance_m, calibration, tilt }
+        Self { distance: calibration.person_distance_m, calibration, tilt, theta_cf: None }
+    }
+
+    /// The camera's centre in {W}, (D, 0, H), once the distance is known.
+    pub fn camera_centre(&self) -> Option<glam::DVec3> {
+        self.distance.map(|d| glam::DVec3::new(d, 0.0, self.calibration.camera_height_m))
+    }
+
+    /// Takes a face detection at the head (the detector's rect `[x, y, w, h]`
+    /// and the head's box) into the face azimuth theta_CF of the MCS.
+    pub fn observe_face(&mut self, rect: [f64; 4], head: &PartBox) {
+        if let Some(t) = mcs::face_azimuth_from_boxes(rect, head) {
+            self.theta_cf = Some(self.theta_cf.map_or(t, |a| 0.75 * a + 0.25 * t));
+        }
     }
 
     /// The camera's pitch and roll (radians) at time `t`: the IMU's
@@ -125,7 +141,7 @@ impl Projection {
             return Ok(());
         };
         let world = crate::world::world_points(line, &pose, &self.calibration)?;
-        line.mcs = mcs::mcs_vector(&world, None);
+        line.mcs = mcs::mcs_vector(&world, self.theta_cf);
         line.world = Some(world);
         Ok(())
     }
@@ -157,6 +173,9 @@ impl<P: Perception> Pipeline<P> {
             self.perception.set_upright(Some(-roll.to_degrees()));
         }
         let mut line = self.tracker.step_ahead(&mut self.perception, frame, next)?;
+        if let (Some(p), Some(f), Some(head)) = (self.projection.as_mut(), self.tracker.face_now(), line.head.as_ref()) {
+            p.observe_face([f.x, f.y, f.width, f.height].map(f64::from), head);
+        }
         if let (Some(p), Some(tilt)) = (self.projection.as_mut(), tilt) {
             p.apply_at(&mut line, tilt)?;
         }

@@ -39,7 +39,9 @@ pub fn prepare_env(cli: &Cli) {
 fn wants_inline_compute(command: &Command) -> bool {
     match command {
         Command::Detect(a) => a.may_split(),
-        Command::Track(a) => a.may_pin(),
+        Command::Track(a) => a.input.may_pin(),
+        Command::Gestures(a) => a.input.may_pin(),
+        Command::Run(a) => a.input.may_pin(),
         _ => false,
     }
 }

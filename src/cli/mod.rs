@@ -5,6 +5,7 @@ mod bench_track;
 mod defaults;
 mod detect;
 mod eval;
+mod gestures;
 mod info;
 mod synth;
 mod probe;
@@ -27,13 +28,19 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 pub enum Command {
+    /// The whole GP-system (the main job): tracking, 3-D, the marionette control space, gestures and robot commands.
+    #[command(after_help = "Examples:\n  marionette run\n  marionette run --json --frame-lines --frames 90\n  marionette run clip.y4m --calib rig.toml --vocabulary mine.toml")]
+    Run(gestures::RunArgs),
+    /// Recognise the gestures of the paper's three sets: one event per performance.
+    #[command(after_help = "Examples:\n  marionette gestures synth:vocabulary --json\n  marionette gestures clip.y4m --calib rig.toml --imu imu.csv --json")]
+    Gestures(gestures::GesturesArgs),
     /// Print the GPU adapter (name, backend, device type) and its key limits.
     #[command(after_help = "Example:\n  marionette info\n  WGPU_ADAPTER_NAME=llvmpipe marionette info --json")]
     Info(info::Args),
     /// Detect faces (or any OpenCV cascade's objects) in images, as OpenCV's detectMultiScale.
     #[command(after_help = "Examples:\n  marionette detect synth --frames 1\n  marionette detect feat_multi_face.png --json\n  marionette detect clip.mp4 --frames 30 --json")]
     Detect(detect::Args),
-    /// Score a track against a truth file: centre errors, tracked share, identity swaps.
+    /// Score a track against a truth file (centre errors, tracked share, identity swaps), or gesture events (recall, precision, confusions).
     #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --script wave --background cluttered --frames 150\n  marionette track clip.y4m --json > track.jsonl\n  marionette eval truth.jsonl track.jsonl")]
     Eval(eval::Args),
     /// Write the skin mask of an image (YCrCb box, 3x3 open+close; --raw: box only).
@@ -55,6 +62,8 @@ pub enum Command {
 
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run(a) => gestures::run_main(a),
+        Command::Gestures(a) => gestures::run_gestures(a),
         Command::Info(a) => info::run(a),
         Command::Detect(a) => detect::run(a),
         Command::Eval(a) => eval::run(a),

@@ -181,7 +181,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
     }
     if let Some(p) = &a.calib {
         let origin = p.display().to_string();
-        let text = calib_file(&perf).to_toml_string(&origin)?;
+        let text = perf.calibration_file().to_toml_string(&origin)?;
         std::fs::write(p, text).with_context(|| format!("writing {origin}"))?;
     }
     tracing::info!(
@@ -201,31 +201,4 @@ fn parse_box(s: &str) -> Result<[u32; 4], String> {
 /// `X,Y,Z` in metres.
 fn parse_offset(s: &str) -> Result<[f64; 3], String> {
     super::numbers(s, "X,Y,Z in metres")
-}
-
-/// The calibration a user of this camera would have (see `--calib`).
-fn calib_file(perf: &Performer) -> marionette_calib::CalibFile {
-    use marionette_calib::file::{CameraSection, ImuSection, PersonSection};
-    let (k, cfg) = (perf.intrinsics(), perf.config());
-    let r = cfg.camera_from_imu.transpose();
-    marionette_calib::CalibFile {
-        camera: CameraSection {
-            width: k.width,
-            height: k.height,
-            fx: k.fx,
-            fy: k.fy,
-            cx: k.cx,
-            cy: k.cy,
-            distortion: k.distortion.0.to_vec(),
-            height_m: cfg.camera_height_m,
-            pitch_deg: None,
-            roll_deg: None,
-        },
-        imu: Some(ImuSection { camera_from_imu: [r.x_axis.to_array(), r.y_axis.to_array(), r.z_axis.to_array()] }),
-        person: PersonSection {
-            distance_m: Some(cfg.distance_m),
-            gesture_plane_m: Some(cfg.gesture_plane_m),
-            stature_m: None,
-        },
-    }
 }

@@ -17,29 +17,36 @@ use super::progress;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
+    #[command(flatten)]
+    pub input: Input,
+    /// Print one JSON line per frame (else a progress summary on stderr).
+    #[arg(long)]
+    json: bool,
+}
+
+/// The source, the calibration and the engine: what `track`, `gestures` and `run` share.
+#[derive(Debug, clap::Args)]
+pub struct Input {
     /// Frame source: image, directory, .y4m, a video file (.mp4, .mkv, ...;
     /// through ffmpeg on PATH), `-` (Y4M on stdin, else raw RGB24 with
     /// --size), /dev/videoN, or `synth[:SCRIPT]`. Default: /dev/video0 if attached
     /// (built with `--features camera`), else the synthetic performer.
-    source: Option<String>,
+    pub source: Option<String>,
     /// Frame size of a raw stdin stream, WxH.
     #[arg(long)]
     size: Option<String>,
     /// Frame rate of a raw stream or a directory.
     #[arg(long)]
     fps: Option<f64>,
-    /// Print one JSON line per frame (else a progress summary on stderr).
-    #[arg(long)]
-    json: bool,
     /// Calibration TOML: adds "world" and "mcs" to every line.
     #[arg(long)]
-    calib: Option<std::path::PathBuf>,
+    pub calib: Option<std::path::PathBuf>,
     /// IMU: a log file (CSV t,ax,ay,az,gx,gy,gz) or serial:PATH[:BAUD[:PROTO]].
     #[arg(long, requires = "calib")]
     imu: Option<String>,
     /// Stop after this many frames.
     #[arg(long)]
-    frames: Option<u64>,
+    pub frames: Option<u64>,
     /// Run the engine's CPU twins instead of the GPU.
     #[arg(long)]
     cpu: bool,
@@ -61,7 +68,7 @@ pub struct Args {
     no_pin: bool,
 }
 
-impl Args {
+impl Input {
     /// Whether the tracker may be pinned to one core: asked for with
     /// `--pin-cpu`, or left to the default.
     pub fn may_pin(&self) -> bool {
@@ -83,7 +90,7 @@ struct Placement {
 /// core and decoding on the second; elsewhere decoding on a thread of its
 /// own wherever there is a second core. A live camera is read as its
 /// frames come, on the tracker's thread.
-fn placement(args: &Args, live: bool) -> anyhow::Result<Placement> {
+fn placement(args: &Input, live: bool) -> anyhow::Result<Placement> {
     let cpus = marionette_engine::affinity::allowed_cpus();
     let decoder_core = |tracker: usize| cpus.iter().copied().find(|&c| c != tracker);
     let threaded = !live && cpus.len() > 1;
@@ -124,11 +131,41 @@ fn default_source() -> String {
 }
 
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let spec = args.source.clone().unwrap_or_else(default_source);
+    let opened = open(&args.input, default_source(), None)?;
+    let json = args.json;
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    let done = drive(opened, args.input.frames, json, |line, _| {
+        if json {
+            serde_json::to_writer(&mut out, line)?;
+            out.write_all(b"\n")?;
+        }
+        Ok(())
+    });
+    // What was tracked is out before any error is reported.
+    out.flush()?;
+    done
+}
+
+/// A pipeline and its source, opened.
+pub struct Opened {
+    pub pipeline: Pipeline,
+    pub source: Box<dyn FrameSource>,
+    pub spec: String,
+    pub live: bool,
+}
+
+/// Opens the source (`default` without one) and builds the pipeline;
+/// `calibration` when the caller made one (the synthetic performer's own).
+pub fn open(
+    args: &Input,
+    default: String,
+    calibration: Option<marionette_calib::Calibration>,
+) -> anyhow::Result<Opened> {
+    let spec = args.source.clone().unwrap_or(default);
     let options = SourceOptions { size: args.size.as_deref().map(parse_size).transpose()?, fps: args.fps };
     let live = spec.starts_with("/dev/video");
-    let place = placement(&args, live)?;
-    let mut source: Box<dyn FrameSource> = match place.decoder {
+    let place = placement(args, live)?;
+    let source: Box<dyn FrameSource> = match place.decoder {
         Some(core) => Box::new(ReadAhead::spawn(&spec, &options, core)?),
         None => open_source(&spec, &options)?,
     };
@@ -136,6 +173,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut builder = Pipeline::builder().skin_faces(args.skin_faces);
     if let Some(path) = &args.calib {
         builder = builder.calibration_file(path);
+    } else if let Some(c) = calibration {
+        builder = builder.calibration(c);
     }
     if let Some(imu) = &args.imu {
         builder = builder.imu(imu);
@@ -152,20 +191,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     } else {
         builder.build(&marionette_engine::Gpu::new()?, w, h)?
     };
-    drive(pipeline, &mut *source, &args, &spec, live)
+    Ok(Opened { pipeline, source, spec, live })
 }
 
-fn drive(
-    mut pipeline: Pipeline,
-    source: &mut dyn FrameSource,
-    args: &Args,
-    spec: &str,
-    live: bool,
+/// Runs every frame (up to `max`) through the pipeline and hands each line
+/// to `each`; a progress bar unless `quiet`, and the rate at the end.
+pub fn drive(
+    opened: Opened,
+    max: Option<u64>,
+    quiet: bool,
+    mut each: impl FnMut(&marionette_host::track::TrackLine, &Pipeline) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
-    let stdout = std::io::stdout();
-    let mut out = std::io::BufWriter::new(stdout.lock());
-    let max = args.frames.unwrap_or(u64::MAX);
-    let bar = progress::frames_bar(source.len_hint().map(|n| n.min(max)), args.json);
+    let Opened { mut pipeline, mut source, spec, live } = opened;
+    let source = &mut *source;
+    let max = max.unwrap_or(u64::MAX);
+    let bar = progress::frames_bar(source.len_hint().map(|n| n.min(max)), quiet);
     let start = Instant::now();
     let mut n = 0u64;
     // Two frames whose buffers are reused: this one and the one read ahead
@@ -188,14 +228,10 @@ fn drive(
         let line = pipeline
             .process_ahead(&frame, have_ahead.then_some(&ahead))
             .with_context(|| format!("{spec}: frame {}", frame.index))?;
-        if args.json {
-            serde_json::to_writer(&mut out, &line)?;
-            out.write_all(b"\n")?;
-        }
+        each(&line, &pipeline)?;
         n += 1;
         bar.inc(1);
         if let Some(e) = failed {
-            out.flush()?;
             return Err(e.into());
         }
         if live {
@@ -205,11 +241,10 @@ fn drive(
             have = have_ahead;
         }
     }
-    out.flush()?;
     bar.finish_and_clear();
     let secs = start.elapsed().as_secs_f64();
     let summary = format!("{spec}: {n} frames in {secs:.2} s ({:.1} frames/s)", n as f64 / secs.max(1e-9));
-    if args.json {
+    if quiet {
         tracing::info!("{summary}");
     } else {
         eprintln!("{summary}");

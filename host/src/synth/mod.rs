@@ -438,6 +438,35 @@ impl Performer {
         &self.background_info
     }
 
+    /// The calibration a user of this camera would have: the intrinsics and
+    /// height, the IMU mount, the person's distance and the gesture plane;
+    /// never the tilt (that comes from the IMU log).
+    pub fn calibration_file(&self) -> marionette_calib::CalibFile {
+        use marionette_calib::file::{CameraSection, ImuSection, PersonSection};
+        let (k, cfg) = (&self.k, &self.cfg);
+        let r = cfg.camera_from_imu.transpose();
+        marionette_calib::CalibFile {
+            camera: CameraSection {
+                width: k.width,
+                height: k.height,
+                fx: k.fx,
+                fy: k.fy,
+                cx: k.cx,
+                cy: k.cy,
+                distortion: k.distortion.0.to_vec(),
+                height_m: cfg.camera_height_m,
+                pitch_deg: None,
+                roll_deg: None,
+            },
+            imu: Some(ImuSection { camera_from_imu: [r.x_axis.to_array(), r.y_axis.to_array(), r.z_axis.to_array()] }),
+            person: PersonSection {
+                distance_m: Some(cfg.distance_m),
+                gesture_plane_m: Some(cfg.gesture_plane_m),
+                stature_m: None,
+            },
+        }
+    }
+
     /// Frames in the sequence.
     pub fn frame_count(&self) -> u64 {
         self.cfg.frames.unwrap_or_else(|| (self.timeline.duration() * self.cfg.fps).ceil().max(1.0) as u64)

@@ -241,6 +241,8 @@ pub struct Tracker {
     background: Option<Seen>,
     last_t: Option<f64>,
     frames: u64,
+    /// The face box detected at the head this frame, if a search ran and found one.
+    face_now: Option<Rect>,
 }
 
 /// Two hands on one blob of skin.
@@ -586,6 +588,7 @@ impl Tracker {
             background: None,
             last_t: None,
             frames: 0,
+            face_now: None,
         }
     }
 
@@ -611,6 +614,12 @@ impl Tracker {
     }
 
     /// Processes one frame and returns its track line.
+    /// The face box the detector found at the head in the last step, when
+    /// a search ran then (every `redetect_every` frames, and at the start).
+    pub fn face_now(&self) -> Option<Rect> {
+        self.face_now
+    }
+
     pub fn step(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<TrackLine, HostError> {
         self.step_ahead(p, frame, None)
     }
@@ -625,6 +634,7 @@ impl Tracker {
         };
         self.last_t = Some(frame.timestamp);
         self.frames += 1;
+        self.face_now = None;
         p.load(frame)?;
 
         // The head: detect when missing or lost; re-detect now and then.
@@ -632,6 +642,7 @@ impl Tracker {
         if head_lost {
             let faces = p.faces(frame, Search::default())?;
             if let Some(f) = faces.iter().max_by_key(|f| f.width * f.height) {
+                self.face_now = Some(*f);
                 self.start_head(p, frame, *f)?;
                 self.hands = [None, None];
                 self.unseen = [None, None];
@@ -769,6 +780,7 @@ impl Tracker {
         let Some(f) = self.nearest_face(p, frame, false)? else { return Ok(()) };
         let Some(head) = self.head.as_ref() else { return Ok(()) };
         let d = DVec2::from(f.center()) - head.kf.position();
+        self.face_now = Some(f);
         if d.length() > 0.5 * fw.max(fh) {
             // The head went elsewhere: restart it there.
             tracing::debug!(?f, "face re-detected away from the head; restarting the head");
