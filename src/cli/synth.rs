@@ -101,6 +101,9 @@ pub struct Args {
     /// toward the camera, y outward, z up; mirrored for the left hand).
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_offset, allow_hyphen_values = true)]
     rest_offset: Option<[f64; 3]>,
+    /// Lateral sway of the upper body, metres (idle swaying).
+    #[arg(long, default_value_t = 0.0)]
+    body_sway: f64,
     /// IMU sample rate, Hz.
     #[arg(long, default_value_t = 200.0)]
     imu_rate: f64,
@@ -143,6 +146,7 @@ pub fn run(a: Args) -> anyhow::Result<()> {
         rest_offset_m: a.rest_offset.unwrap_or_default(),
         script: Script::load(&a.script)?,
         styled: a.styled,
+        body_sway_m: a.body_sway,
         imu_rate_hz: a.imu_rate,
         ..SynthConfig::default()
     };

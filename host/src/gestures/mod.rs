@@ -140,7 +140,7 @@ impl Default for Thresholds {
             circle_ratio: 0.5,
             line_ratio: 0.3,
             end_misses: 6,
-            still_m: 0.012,
+            still_m: 0.008,
             hold_s: 0.5,
         }
     }
