@@ -139,7 +139,7 @@ impl Default for Thresholds {
             slow_s: 1.2,
             circle_ratio: 0.5,
             line_ratio: 0.3,
-            end_misses: 6,
+            end_misses: 4,
             still_m: 0.008,
             hold_s: 0.5,
         }
@@ -171,7 +171,8 @@ impl GestureFrame {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Rhythm {
     Idle,
-    Active { start: f64, last_hit: f64, misses: u32, model: Oscillation },
+    /// `found`: when the rhythm was found.
+    Active { start: f64, found: f64, last_hit: f64, misses: u32, model: Oscillation },
 }
 
 #[derive(Debug, Clone)]
@@ -324,21 +325,31 @@ impl Recognizer {
                 }
                 let model = best.filter(|b| b.r2 >= th.r2_start)?;
                 tracing::debug!("{} hand: a rhythm of {:.2} s (r2 {:.3}) at t = {now:.2}", hand.name(), model.period, model.r2);
-                self.hands[i].rhythm = Rhythm::Active { start: now - 2.0 * model.period, last_hit: now, misses: 0, model };
+                self.hands[i].rhythm = Rhythm::Active { start: now - 2.0 * model.period, found: now, last_hit: now, misses: 0, model };
                 None
             }
-            Rhythm::Active { start, last_hit, misses, model } => {
-                let hit = latest.is_some_and(|p| {
-                    let u = DVec2::new(p.y - self.head_y(), p.z);
-                    (u - model.at(now)).length() <= self.tolerance(&model)
-                });
-                if hit {
-                    // Refit on the last two periods, near the current period: the rhythm may drift.
-                    let t0 = start.max(now - 2.0 * model.period);
-                    let pts = self.points(hand, t0, now);
+            Rhythm::Active { start, found, last_hit, misses, model } => {
+                let fits = |m: &Oscillation| {
+                    latest.is_some_and(|p| (DVec2::new(p.y - self.head_y(), p.z) - m.at(now)).length() <= self.tolerance(m))
+                };
+                // Refit on the last two periods, near the current period: the
+                // rhythm may drift. In its first period the fit that found it
+                // may still hold some of the motion before: a miss then is
+                // checked against the refit too.
+                let refit = || {
+                    let pts = self.points(hand, start.max(now - 2.0 * model.period), now);
                     let near: Vec<f64> = (-2..=2).map(|k| model.period * (1.0 + 0.04 * f64::from(k))).collect();
-                    let model = fit_best(&pts, &near).filter(|f| f.r2 >= th.r2_accept).unwrap_or(model);
-                    self.hands[i].rhythm = Rhythm::Active { start, last_hit: now, misses: 0, model };
+                    fit_best(&pts, &near).filter(|f| f.r2 >= th.r2_accept)
+                };
+                let next = if fits(&model) {
+                    Some(refit().unwrap_or(model))
+                } else if now - found < model.period {
+                    refit().filter(|m| m.r2 >= th.r2_start && fits(m))
+                } else {
+                    None
+                };
+                if let Some(model) = next {
+                    self.hands[i].rhythm = Rhythm::Active { start, found, last_hit: now, misses: 0, model };
                     return None;
                 }
                 // A hand gone from the image for long ends it too.
@@ -346,7 +357,7 @@ impl Recognizer {
                 if misses >= th.end_misses || now - last_hit > 0.4 {
                     return self.end_rhythm(hand, start, last_hit);
                 }
-                self.hands[i].rhythm = Rhythm::Active { start, last_hit, misses, model };
+                self.hands[i].rhythm = Rhythm::Active { start, found, last_hit, misses, model };
                 None
             }
         }

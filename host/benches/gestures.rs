@@ -1,0 +1,77 @@
+//! The gesture recogniser's cost per frame, over the whole vocabulary
+//! performed by the synthetic performer (its exact hands put on the gesture
+//! plane), and, printed once, how long after each performance's end its
+//! event came out.
+
+#![expect(clippy::unwrap_used, reason = "a benchmark: a failure must stop it")]
+
+use std::hint::black_box;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use glam::DVec3;
+use marionette_host::gestures::eval::truth_gestures;
+use marionette_host::gestures::{Geometry, GestureFrame, Recognizer, Vocabulary};
+use marionette_host::synth::{Performer, Script, SynthConfig};
+
+fn scene() -> (Geometry, Vec<GestureFrame>, Vec<marionette_host::synth::TruthLine>) {
+    let cfg = SynthConfig { script: Script::builtin("vocabulary").unwrap(), seed: 61, styled: true, ..SynthConfig::default() };
+    let perf = Performer::new(cfg).unwrap();
+    let c = perf.config();
+    let geometry = Geometry { camera: DVec3::new(c.distance_m, 0.0, c.camera_height_m), gesture_plane: c.gesture_plane_m, stature: None };
+    let mut frames = Vec::new();
+    let mut truth = Vec::new();
+    for i in 0..perf.frame_count() {
+        let line = perf.truth(i).unwrap();
+        let w = line.track.world.unwrap();
+        let plane = |p: Option<[f64; 3]>| p.and_then(|p| geometry.at_depth(DVec3::from_array(p), geometry.gesture_plane));
+        frames.push(GestureFrame { t: line.track.t, head: w.head.map(DVec3::from_array), hands: [plane(w.right_hand), plane(w.left_hand)] });
+        truth.push(line);
+    }
+    (geometry, frames, truth)
+}
+
+fn recogniser(c: &mut Criterion) {
+    let (geometry, frames, truth) = scene();
+    let vocab = Vocabulary::builtin().unwrap();
+    // Latency: the frame an event comes out at, less its performance's end.
+    let performances = truth_gestures(&truth);
+    let mut r = Recognizer::new(geometry, vocab.clone());
+    let mut late = Vec::new();
+    for f in &frames {
+        for e in r.push(*f) {
+            if let Some(p) = performances.iter().find(|p| p.hand == e.hand && p.gesture == e.gesture && p.t_end >= e.t_start) {
+                late.push((e.gesture.clone(), f.t - p.t_end));
+            }
+        }
+    }
+    let rhythm: Vec<f64> = late.iter().filter(|(g, _)| !matches!(g.as_str(), "point" | "speak_louder" | "be_quiet")).map(|l| l.1).collect();
+    eprintln!(
+        "{} events; rhythms out {:.2} s (mean) and {:.2} s (worst) after the performance's end; holds out before their return",
+        late.len(),
+        rhythm.iter().sum::<f64>() / rhythm.len().max(1) as f64,
+        rhythm.iter().copied().fold(f64::MIN, f64::max)
+    );
+    if std::env::var_os("GESTURES_LATE").is_some() {
+        eprintln!("{late:.2?}");
+    }
+    let mut g = c.benchmark_group("gestures");
+    g.throughput(Throughput::Elements(frames.len() as u64));
+    g.bench_function("recogniser per frame (vocabulary scene)", |b| {
+        b.iter(|| {
+            let mut r = Recognizer::new(geometry, vocab.clone());
+            let mut n = 0;
+            for f in &frames {
+                n += r.push(black_box(*f)).len();
+            }
+            black_box(n)
+        })
+    });
+    g.finish();
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(10);
+    targets = recogniser
+}
+criterion_main!(benches);
