@@ -33,14 +33,15 @@ fn scene() -> (Geometry, Vec<GestureFrame>, Vec<marionette_host::synth::TruthLin
 fn recogniser(c: &mut Criterion) {
     let (geometry, frames, truth) = scene();
     let vocab = Vocabulary::builtin().unwrap();
-    // Latency: the frame an event comes out at, less its performance's end.
+    // Latency: the frame an event comes out at, less its performance's end
+    // (the first frame past its label).
     let performances = truth_gestures(&truth);
     let mut r = Recognizer::new(geometry, vocab.clone());
     let mut late = Vec::new();
     for f in &frames {
         for e in r.push(*f) {
             if let Some(p) = performances.iter().find(|p| p.hand == e.hand && p.gesture == e.gesture && p.t_end >= e.t_start) {
-                late.push((e.gesture.clone(), f.t - p.t_end));
+                late.push((e.gesture.clone(), f.t - p.t_end - 1.0 / 30.0));
             }
         }
     }

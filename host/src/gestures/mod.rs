@@ -139,7 +139,7 @@ impl Default for Thresholds {
             slow_s: 1.2,
             circle_ratio: 0.5,
             line_ratio: 0.3,
-            end_misses: 4,
+            end_misses: 3,
             still_m: 0.008,
             hold_s: 0.5,
         }
@@ -185,11 +185,13 @@ struct HandState {
     /// When the hand became still; whether that hold has had its event.
     still_since: Option<f64>,
     hold_done: bool,
+    /// The last rhythm's event: its name and end.
+    last_event: Option<(String, f64)>,
 }
 
 impl HandState {
     fn new() -> Self {
-        Self { rhythm: Rhythm::Idle, since: f64::NEG_INFINITY, spans: VecDeque::new(), still_since: None, hold_done: false }
+        Self { rhythm: Rhythm::Idle, since: f64::NEG_INFINITY, spans: VecDeque::new(), still_since: None, hold_done: false, last_event: None }
     }
 }
 
@@ -292,7 +294,7 @@ impl Recognizer {
     }
 
     fn tolerance(&self, model: &Oscillation) -> f64 {
-        0.3 * model.ellipse().major + 0.02
+        0.15 * model.ellipse().major + 0.02
     }
 
     fn rhythm_step(&mut self, hand: Hand, now: f64) -> Option<GestureEvent> {
@@ -323,14 +325,32 @@ impl Recognizer {
                         best = Some(f);
                     }
                 }
+                // The fit must hold the newest positions too: a window that
+                // still holds the motion before the rhythm fits it loosely there.
                 let model = best.filter(|b| b.r2 >= th.r2_start)?;
+                let tol = self.tolerance(&model);
+                if pts.iter().rev().take_while(|q| q.t > now - 0.2).any(|q| (q.pos() - model.at(q.t)).length() > tol) {
+                    return None;
+                }
                 tracing::debug!("{} hand: a rhythm of {:.2} s (r2 {:.3}) at t = {now:.2}", hand.name(), model.period, model.r2);
                 self.hands[i].rhythm = Rhythm::Active { start: now - 2.0 * model.period, found: now, last_hit: now, misses: 0, model };
                 None
             }
             Rhythm::Active { start, found, last_hit, misses, model } => {
+                // The hand where the model has it, and moving as it does over
+                // the last five frames (a hand that stops where a circle
+                // goes on is caught at once, not when it has fallen behind).
+                let y0 = self.head_y();
+                let back = self.history.iter().rev().nth(5).and_then(|f| f.hands[i].map(|p| (f.t, DVec2::new(p.y - y0, p.z))));
                 let fits = |m: &Oscillation| {
-                    latest.is_some_and(|p| (DVec2::new(p.y - self.head_y(), p.z) - m.at(now)).length() <= self.tolerance(m))
+                    latest.is_some_and(|p| {
+                        let u = DVec2::new(p.y - y0, p.z);
+                        let moved = back.is_none_or(|(t, b)| {
+                            let want = m.at(now) - m.at(t);
+                            ((u - b) - want).length() <= 0.01 + 0.25 * want.length()
+                        });
+                        (u - m.at(now)).length() <= self.tolerance(m) && moved
+                    })
                 };
                 // Refit on the last two periods, near the current period: the
                 // rhythm may drift. In its first period the fit that found it
@@ -390,6 +410,14 @@ impl Recognizer {
             return None;
         }
         let (name, confidence) = self.name_rhythm(hand, &model)?;
+        // The same rhythm again right after its event: one performance that
+        // the hand's path broke in two.
+        let again = self.hands[i].last_event.as_ref().is_some_and(|(n, e)| *n == name && start - e < 1.0);
+        self.hands[i].last_event = Some((name.clone(), end));
+        if again {
+            tracing::debug!("{} hand: {name} {start:.2}-{end:.2} s continues the last one: no second event", hand.name());
+            return None;
+        }
         Some(self.event(&name, hand, start, end, confidence))
     }
 

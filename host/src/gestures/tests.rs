@@ -20,6 +20,7 @@ fn recognise_timed(cfg: SynthConfig) -> (Vec<GestureEvent>, eval::GestureScore, 
     let c = perf.config();
     let geometry = Geometry { camera: DVec3::new(c.distance_m, 0.0, c.camera_height_m), gesture_plane: c.gesture_plane_m, stature: None };
     let mut rec = Recognizer::new(geometry, Vocabulary::builtin().unwrap());
+    let fps = c.fps;
     let mut truth = Vec::new();
     let mut events = Vec::new();
     let mut out_at = Vec::new();
@@ -41,7 +42,8 @@ fn recognise_timed(cfg: SynthConfig) -> (Vec<GestureEvent>, eval::GestureScore, 
         if let Some(p) = performances.iter().find(|p| p.hand == e.hand && p.gesture == e.gesture && p.t_end >= e.t_start)
             && !matches!(e.gesture.as_str(), "point" | "speak_louder" | "be_quiet")
         {
-            late = late.max(t - p.t_end);
+            // The performance ends at the first frame past its label.
+            late = late.max(t - (p.t_end + 1.0 / fps));
         }
     }
     let s = score(&performances, &events);
@@ -56,10 +58,8 @@ fn config(script: &str, seed: u64, distance_m: f64) -> SynthConfig {
 fn every_gesture_of_the_vocabulary_by_either_hand() {
     for (script, seed, d) in [("vocabulary", 1, 2.5), ("vocabulary_left", 2, 2.0), ("vocabulary", 3, 3.0)] {
         let (events, s, late) = recognise_timed(config(script, seed, d));
-        // Each rhythm's event soon after its performance's end (the aim is
-        // 0.5 s; a slow line that ends at a turn is told from its hand
-        // leaving only later: docs/gestures.md).
-        assert!(late < 1.0, "{script} seed {seed}: an event {late:.2} s after its performance");
+        // Each rhythm's event within half a second of its performance's end.
+        assert!(late < 0.5, "{script} seed {seed}: an event {late:.2} s after its performance");
         for (set, sc) in &s.sets {
             assert_eq!(sc.recall, Some(1.0), "{script} seed {seed}: set {set} {sc:?}\n{:?}\n{events:#?}", s.confusion);
             assert_eq!(sc.precision, Some(1.0), "{script} seed {seed}: set {set} {sc:?}\n{:?}", s.confusion);
