@@ -383,8 +383,8 @@ impl Recognizer {
         }
     }
 
-    /// A performance over `[start, end]`: fitted whole, extended back as
-    /// far as the fit predicts, checked, named.
+    /// A performance found in a window from `start`, followed to `end`:
+    /// fitted whole, extended back as far as the fit predicts, checked, named.
     fn end_rhythm(&mut self, hand: Hand, start: f64, end: f64) -> Option<GestureEvent> {
         let i = hand.index();
         self.hands[i].rhythm = Rhythm::Idle;
@@ -426,22 +426,11 @@ impl Recognizer {
         let pts = self.points(hand, start, end);
         let guess = fit_best(&pts, &self.grid)?;
         let model = fit_best(&pts, &fine(guess.period))?;
-        // Back from the start while the fit predicts the hand (two misses allowed).
+        // Back from the start while the fit predicts the hand. The window
+        // the rhythm was found in may also begin a little before it.
         let tol = self.tolerance(&model);
         let before = self.points(hand, start - HISTORY_S, start);
-        let mut earliest = start;
-        let mut misses = 0;
-        for p in before.iter().rev() {
-            if (p.pos() - model.at(p.t)).length() <= tol {
-                earliest = p.t;
-                misses = 0;
-            } else {
-                misses += 1;
-                if misses > 2 {
-                    break;
-                }
-            }
-        }
+        let earliest = before.iter().rev().take_while(|p| (p.pos() - model.at(p.t)).length() <= tol).last().map_or(start, |p| p.t);
         let pts = self.points(hand, earliest, end);
         let model = fit_best(&pts, &fine(model.period)).unwrap_or(model);
         Some((earliest, model))

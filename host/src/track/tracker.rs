@@ -699,7 +699,7 @@ impl Tracker {
         for (hand, unseen) in self.hands.iter().zip(self.unseen.iter_mut()) {
             match hand.map(|t| t.hold) {
                 Some(Hold::None) => *unseen = None,
-                Some(Hold::Missing) if unseen.is_none() && whole_frame => *unseen = Some(Seen::new(&m.grid, min_count)),
+                Some(Hold::Missing | Hold::Face) if unseen.is_none() && whole_frame => *unseen = Some(Seen::new(&m.grid, min_count)),
                 _ => {}
             }
         }
@@ -1046,8 +1046,11 @@ impl Tracker {
 
     fn acquire_hands(&mut self, grid_blobs: &[Blob], grid: &Grid, min_count: u32) {
         let (Some(fb), Some((fw, fh))) = (self.face_box(), self.face) else { return };
+        // A hand held at the face is looked for too: one that left the face
+        // faster than its window followed is elsewhere now, in new skin.
+        let at_face = [0, 1].map(|i| self.hands[i].as_ref().is_some_and(|t| t.hold == Hold::Face));
         let need: Vec<usize> =
-            (0..2).filter(|&i| self.hands[i].as_ref().is_none_or(|t| t.state == PartState::Lost)).collect();
+            (0..2).filter(|&i| self.hands[i].as_ref().is_none_or(|t| t.state == PartState::Lost) || at_face[i]).collect();
         if need.is_empty() {
             return;
         }
@@ -1068,9 +1071,11 @@ impl Tracker {
             let rest = head + DVec2::new(side * 1.6 * fw, 4.5 * fh);
             let target = last.unwrap_or(rest);
             let unseen = self.unseen[i].as_ref();
+            // Away from the face, where its window would not have found it.
+            let away = if at_face[i] { 2.0 * fh } else { 0.0 };
             let best = candidates
                 .iter()
-                .filter(|b| (b.centre.x - head.x) * side > 0.25 * fw)
+                .filter(|b| (b.centre.x - head.x) * side > 0.25 * fw && (b.centre - head).length() > away)
                 .filter(|b| unseen.is_none_or(|seen| !seen.holds(grid, min_count, &b.bbox)))
                 // Not a blob a live hand (kept, or acquired just above) sits on.
                 .filter(|b| !self.hands.iter().flatten().any(|t| t.state != PartState::Lost && contains(&centred(t.kf.position(), t.w * 1.5, t.h * 1.5), b.centre)))
