@@ -207,3 +207,32 @@ fn gestures_needs_metres_and_a_good_vocabulary() {
 fn vocabulary_events(stdout: &[u8]) -> Vec<GestureEvent> {
     marionette::host::gestures::eval::read_events(&String::from_utf8_lossy(stdout), "stdout").expect("events")
 }
+
+#[test]
+fn pointing_directions_of_held_out_performers() {
+    let faces = shared().join("faces/images");
+    let scenes: Vec<SynthConfig> = (0..6u32)
+        .map(|k| {
+            scene("point", 71 + u64::from(k), 2.0 + 0.2 * f64::from(k), |c| {
+                if k % 2 == 1 {
+                    c.face = Some(faces.join("fr_obama.png"));
+                    c.face_box = Some([342, 59, 300, 405]);
+                }
+                c.skin = Some(k as usize % 6);
+            })
+        })
+        .collect();
+    let results: Vec<(Vec<GestureEvent>, GestureScore)> = std::thread::scope(|s| {
+        let handles: Vec<_> = scenes.into_iter().map(|c| s.spawn(move || perform(c))).collect();
+        handles.into_iter().map(|h| h.join().expect("scene")).collect()
+    });
+    let mut angles = Vec::new();
+    for (i, (events, s)) in results.iter().enumerate() {
+        assert_eq!(s.sets["2"].recall, Some(1.0), "scene {i}: {events:#?}");
+        assert_eq!(s.sets["2"].precision, Some(1.0), "scene {i}: {events:#?}");
+        angles.push(s.pointing_mean_deg.expect("points"));
+    }
+    let mean = angles.iter().sum::<f64>() / angles.len() as f64;
+    eprintln!("pointing error per scene (two points each) {angles:.2?}, mean {mean:.2} deg");
+    assert!(mean < 5.0, "pointing error {mean:.2} deg");
+}

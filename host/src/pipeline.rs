@@ -182,3 +182,40 @@ impl<P: Perception> Pipeline<P> {
         Ok(line)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use marionette_calib::Intrinsics;
+
+    use super::*;
+    use crate::track::PartState;
+
+    #[test]
+    fn the_face_azimuth_averages_the_detections_into_the_mcs() {
+        let calib = Calibration::new(Intrinsics::ideal(640, 480, 525.0), 1.2).unwrap();
+        let mut p = Projection::new(calib, Tilt::Fixed);
+        let head = PartBox { x: 320.0, y: 150.0, w: 40.0, h: 50.0, angle: 0.0, state: PartState::Tracked };
+        // Face features centred on the head's skin: facing the camera.
+        p.observe_face([300.0, 130.0, 40.0, 40.0], &head);
+        assert_eq!(p.theta_cf, Some(0.0));
+        // Turned to the person's left: the features move to the image's right.
+        let turned = mcs::face_azimuth_from_boxes([306.0, 130.0, 40.0, 40.0], &head).unwrap();
+        assert!(turned > 0.0);
+        p.observe_face([306.0, 130.0, 40.0, 40.0], &head);
+        assert!((p.theta_cf.unwrap() - 0.25 * turned).abs() < 1e-12);
+        assert_eq!(p.camera_centre(), None, "no distance yet");
+        let mut line = TrackLine {
+            frame: 0,
+            t: 0.0,
+            head: Some(head),
+            right_hand: Some(PartBox { x: 260.0, y: 300.0, ..head }),
+            left_hand: Some(PartBox { x: 380.0, y: 300.0, ..head }),
+            world: None,
+            mcs: None,
+        };
+        p.apply(&mut line).unwrap();
+        assert_eq!(line.mcs.unwrap()[0], p.theta_cf.unwrap());
+        let c = p.camera_centre().unwrap();
+        assert!(c.x > 1.0 && c.y == 0.0 && c.z == 1.2, "{c}");
+    }
+}
