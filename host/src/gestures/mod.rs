@@ -332,6 +332,13 @@ impl Recognizer {
                 if pts.iter().rev().take_while(|q| q.t > now - 0.2).any(|q| (q.pos() - model.at(q.t)).length() > tol) {
                     return None;
                 }
+                // And move as it does (the test that follows a rhythm, below).
+                if let (Some(last), Some(back)) = (pts.last(), pts.iter().rev().nth(5)) {
+                    let want = model.at(last.t) - model.at(back.t);
+                    if ((last.pos() - back.pos()) - want).length() > 0.01 + 0.25 * want.length() {
+                        return None;
+                    }
+                }
                 tracing::debug!("{} hand: a rhythm of {:.2} s (r2 {:.3}) at t = {now:.2}", hand.name(), model.period, model.r2);
                 self.hands[i].rhythm = Rhythm::Active { start: now - 2.0 * model.period, found: now, last_hit: now, misses: 0, model };
                 None
@@ -352,12 +359,12 @@ impl Recognizer {
                         (u - m.at(now)).length() <= self.tolerance(m) && moved
                     })
                 };
-                // Refit on the last two periods, near the current period: the
-                // rhythm may drift. In its first period the fit that found it
-                // may still hold some of the motion before: a miss then is
-                // checked against the refit too.
+                // Refit on the last 1.25 periods, near the current period: a
+                // person's rhythm drifts and speeds up and slows down. In its
+                // first period the fit that found it may still hold some of
+                // the motion before: a miss then is checked against the refit too.
                 let refit = || {
-                    let pts = self.points(hand, start.max(now - 2.0 * model.period), now);
+                    let pts = self.points(hand, start.max(now - 1.25 * model.period), now);
                     let near: Vec<f64> = (-2..=2).map(|k| model.period * (1.0 + 0.04 * f64::from(k))).collect();
                     fit_best(&pts, &near).filter(|f| f.r2 >= th.r2_accept)
                 };

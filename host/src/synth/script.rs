@@ -535,6 +535,10 @@ pub struct Phase {
     pub hand: Option<HandSel>,
     pub right: Traj,
     pub left: Traj,
+    /// Uneven speed: the phase's time runs as `tau + warp sin(2 pi tau) / (2 pi)`,
+    /// so the hands move `1 + warp cos(2 pi tau)` times as fast, the same
+    /// start and end (0: even).
+    pub warp: f64,
 }
 
 /// A compiled script: phases back to back from t = 0.
@@ -573,7 +577,7 @@ impl Builder<'_> {
         }
         self.right = right.end();
         self.left = left.end();
-        self.phases.push(Phase { start: self.t, duration, label: label.to_string(), hand, right, left });
+        self.phases.push(Phase { start: self.t, duration, label: label.to_string(), hand, right, left, warp: 0.0 });
         self.t += duration;
     }
 
@@ -602,6 +606,11 @@ impl Builder<'_> {
         self.move_to(r.start(), l.start());
         let label = if hand == HandSel::Both { format!("both_{label}") } else { label.to_string() };
         self.push(duration, &label, Some(hand), r, l);
+        // A styled performer's rhythm is uneven: up to 15 % faster and slower in turn.
+        let warp = if self.style.is_some() { self.vary(0.0, 0.15) } else { 0.0 };
+        if let Some(p) = self.phases.last_mut() {
+            p.warp = warp;
+        }
     }
 
     /// To `target` (the right hand's; mirrored for the left), stay `hold`, back to rest.
@@ -853,7 +862,8 @@ impl Timeline {
     pub fn at(&self, t: f64) -> Option<Pose> {
         let idx = self.phases.partition_point(|p| p.start + p.duration <= t).min(self.phases.len().checked_sub(1)?);
         let p = &self.phases[idx];
-        let tau = if p.duration > 0.0 { (t - p.start) / p.duration } else { 1.0 };
+        let mut tau = if p.duration > 0.0 { ((t - p.start) / p.duration).clamp(0.0, 1.0) } else { 1.0 };
+        tau += p.warp * (TAU * tau).sin() / TAU;
         Some(Pose { right: p.right.at(tau), left: p.left.at(tau), label: p.label.clone(), hand: p.hand })
     }
 }
