@@ -613,13 +613,13 @@ impl Tracker {
         Ok(())
     }
 
-    /// Processes one frame and returns its track line.
     /// The face box the detector found at the head in the last step, when
     /// a search ran then (every `redetect_every` frames, and at the start).
     pub fn face_now(&self) -> Option<Rect> {
         self.face_now
     }
 
+    /// Processes one frame and returns its track line.
     pub fn step(&mut self, p: &mut dyn Perception, frame: &Frame) -> Result<TrackLine, HostError> {
         self.step_ahead(p, frame, None)
     }
