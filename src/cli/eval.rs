@@ -16,7 +16,7 @@ pub struct Args {
     /// Print the score as one JSON object.
     #[arg(long)]
     json: bool,
-    /// Score gesture events even when the events file is empty (no event at all).
+    /// Score gesture events (found by itself unless the events file is empty).
     #[arg(long)]
     gestures: bool,
 }
@@ -65,7 +65,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
     let v: serde_json::Value = serde_json::from_str(first).unwrap_or_default();
     let events = v.get("t_start").is_some() || matches!(v.get("type").and_then(|t| t.as_str()), Some("gesture" | "frame"));
-    if events || text.trim().is_empty() && args.gestures {
+    if events || args.gestures {
         return gestures(&args, &text);
     }
     let read = |p: &std::path::Path| -> anyhow::Result<Vec<marionette_host::track::TrackLine>> {
