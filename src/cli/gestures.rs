@@ -95,11 +95,11 @@ enum Item<'a> {
 
 /// `mm:ss.s  gesture  hand  -> command`.
 fn readable(e: &GestureEvent) -> String {
-    let m = (e.t_end / 60.0).floor();
+    let tenths = (e.t_end.max(0.0) * 10.0).round() as u64;
     let mut s = format!(
         "{:02}:{:04.1}  {:<30} {:<5} hand  -> {}",
-        m as u64,
-        e.t_end - 60.0 * m,
+        tenths / 600,
+        (tenths % 600) as f64 / 10.0,
         e.gesture,
         e.hand.name(),
         e.command.as_deref().unwrap_or("(no command)")
