@@ -38,9 +38,8 @@ fn perform(cfg: SynthConfig) -> (Vec<GestureEvent>, GestureScore) {
         let line = pipeline.process(&frame).expect("frame");
         let projection = pipeline.projection().expect("a calibration");
         if rec.is_none()
-            && let Some(camera) = projection.camera_centre()
+            && let Some(geometry) = Geometry::from_projection(projection)
         {
-            let geometry = Geometry { camera, gesture_plane: projection.calibration.gesture_plane_x(), stature: None };
             rec = Some(Recognizer::new(geometry, Vocabulary::builtin().expect("vocabulary")));
         }
         if let (Some(r), Some(world)) = (rec.as_mut(), line.world.as_ref()) {

@@ -8,26 +8,13 @@
 use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use glam::DVec3;
-use marionette_host::gestures::eval::truth_gestures;
+use marionette_host::gestures::eval::{perfect_frames, rhythm_latencies, truth_gestures};
 use marionette_host::gestures::{Geometry, GestureFrame, Recognizer, Vocabulary};
 use marionette_host::synth::{Performer, Script, SynthConfig};
 
 fn scene() -> (Geometry, Vec<GestureFrame>, Vec<marionette_host::synth::TruthLine>) {
     let cfg = SynthConfig { script: Script::builtin("vocabulary").unwrap(), seed: 61, styled: true, ..SynthConfig::default() };
-    let perf = Performer::new(cfg).unwrap();
-    let c = perf.config();
-    let geometry = Geometry { camera: DVec3::new(c.distance_m, 0.0, c.camera_height_m), gesture_plane: c.gesture_plane_m, stature: None };
-    let mut frames = Vec::new();
-    let mut truth = Vec::new();
-    for i in 0..perf.frame_count() {
-        let line = perf.truth(i).unwrap();
-        let w = line.track.world.unwrap();
-        let plane = |p: Option<[f64; 3]>| p.and_then(|p| geometry.at_depth(DVec3::from_array(p), geometry.gesture_plane));
-        frames.push(GestureFrame { t: line.track.t, head: w.head.map(DVec3::from_array), hands: [plane(w.right_hand), plane(w.left_hand)] });
-        truth.push(line);
-    }
-    (geometry, frames, truth)
+    perfect_frames(&Performer::new(cfg).unwrap()).unwrap()
 }
 
 fn recogniser(c: &mut Criterion) {
@@ -37,18 +24,12 @@ fn recogniser(c: &mut Criterion) {
     // (the first frame past its label).
     let performances = truth_gestures(&truth);
     let mut r = Recognizer::new(geometry, vocab.clone());
-    let mut late = Vec::new();
-    for f in &frames {
-        for e in r.push(*f) {
-            if let Some(p) = performances.iter().find(|p| p.hand == e.hand && p.gesture == e.gesture && p.t_end >= e.t_start) {
-                late.push((e.gesture.clone(), f.t - p.t_end - 1.0 / 30.0));
-            }
-        }
-    }
-    let rhythm: Vec<f64> = late.iter().filter(|(g, _)| !matches!(g.as_str(), "point" | "speak_louder" | "be_quiet")).map(|l| l.1).collect();
+    let emitted: Vec<_> = frames.iter().flat_map(|f| r.push(*f).into_iter().map(|e| (f.t, e))).collect();
+    let late = rhythm_latencies(&performances, &emitted, 1.0 / 30.0);
+    let rhythm: Vec<f64> = late.iter().map(|l| l.1).collect();
     eprintln!(
         "{} events; rhythms out {:.2} s (mean) and {:.2} s (worst) after the performance's end; holds out before their return",
-        late.len(),
+        emitted.len(),
         rhythm.iter().sum::<f64>() / rhythm.len().max(1) as f64,
         rhythm.iter().copied().fold(f64::MIN, f64::max)
     );

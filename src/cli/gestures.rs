@@ -143,10 +143,9 @@ fn interpret(
         let Some(projection) = pipeline.projection() else { return Ok(()) };
         emit(&mut out, Item::Frame(line))?;
         if recognizer.is_none()
-            && let Some(camera) = projection.camera_centre()
+            && let Some(geometry) = Geometry::from_projection(projection)
         {
-            let geometry = Geometry { camera, gesture_plane: projection.calibration.gesture_plane_x(), stature: None };
-            tracing::info!("gestures: camera at {camera:.2} m, gesture plane x = {:.2} m", geometry.gesture_plane);
+            tracing::info!("gestures: camera at {:.2} m, gesture plane x = {:.2} m", geometry.camera, geometry.gesture_plane);
             recognizer = Some(Recognizer::new(geometry, vocab.clone()));
         }
         if let (Some(r), Some(world)) = (recognizer.as_mut(), line.world.as_ref()) {

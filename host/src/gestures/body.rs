@@ -67,6 +67,13 @@ impl BodyModel {
 }
 
 impl Geometry {
+    /// The pipeline's projection as the recogniser sees it, once the
+    /// person's distance is known (the stature left to the head's height).
+    pub fn from_projection(projection: &crate::pipeline::Projection) -> Option<Self> {
+        let camera = projection.camera_centre()?;
+        Some(Self { camera, gesture_plane: projection.calibration.gesture_plane_x(), stature: None })
+    }
+
     /// The point on the camera's ray through `p` at depth `x` (x = const plane).
     pub fn at_depth(&self, p: DVec3, x: f64) -> Option<DVec3> {
         let dx = self.camera.x - p.x;

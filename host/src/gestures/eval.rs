@@ -13,9 +13,9 @@ use std::collections::BTreeMap;
 use glam::DVec3;
 use serde::Serialize;
 
-use super::{GestureError, GestureEvent, Hand, vocabulary};
-use crate::synth::TruthLine;
+use super::{Geometry, GestureError, GestureEvent, GestureFrame, Hand, vocabulary};
 use crate::synth::script::HandSel;
+use crate::synth::{Performer, SynthError, TruthLine};
 
 /// One performance in the truth.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -44,9 +44,7 @@ pub fn truth_gestures(truth: &[TruthLine]) -> Vec<TruthGesture> {
         let set = vocabulary::set_of(&line.gesture);
         let t = line.track.t;
         if key != prev {
-            if let Some(last) = out.last_mut().filter(|g| g.gesture == "point" && g.direction.is_none()) {
-                last.direction = rays.try_normalize().map(|d| d.to_array());
-            }
+            close_point(&mut out, rays);
             rays = DVec3::ZERO;
             if let (Some(hand), Some(set)) = (hand, set) {
                 out.push(TruthGesture { gesture: line.gesture.clone(), set, hand, t_start: t, t_end: t, direction: None });
@@ -65,10 +63,49 @@ pub fn truth_gestures(truth: &[TruthLine]) -> Vec<TruthGesture> {
             }
         }
     }
+    close_point(&mut out, rays);
+    out
+}
+
+/// A `point` just ended takes the mean of its rays as its direction.
+fn close_point(out: &mut [TruthGesture], rays: DVec3) {
     if let Some(last) = out.last_mut().filter(|g| g.gesture == "point" && g.direction.is_none()) {
         last.direction = rays.try_normalize().map(|d| d.to_array());
     }
-    out
+}
+
+/// The performer's exact hands as a perfect 2-D tracker would give them
+/// (each on the camera ray through it, at the gesture plane; the head on
+/// the body plane), with the camera's geometry and the truth lines: the
+/// recogniser's input without tracking's errors.
+pub fn perfect_frames(perf: &Performer) -> Result<(Geometry, Vec<GestureFrame>, Vec<TruthLine>), SynthError> {
+    let c = perf.config();
+    let geometry = Geometry { camera: DVec3::new(c.distance_m, 0.0, c.camera_height_m), gesture_plane: c.gesture_plane_m, stature: None };
+    let plane = |p: Option<[f64; 3]>| p.and_then(|p| geometry.at_depth(DVec3::from_array(p), geometry.gesture_plane));
+    let mut frames = Vec::new();
+    let mut truth = Vec::new();
+    for i in 0..perf.frame_count() {
+        let line = perf.truth(i)?;
+        let w = line.track.world.unwrap_or_default();
+        frames.push(GestureFrame { t: line.track.t, head: w.head.map(DVec3::from_array), hands: [plane(w.right_hand), plane(w.left_hand)] });
+        truth.push(line);
+    }
+    Ok((geometry, frames, truth))
+}
+
+/// For each rhythm's event (`emitted`: the time of the frame it came out
+/// at, and the event), the seconds from its performance's end (the first
+/// frame past its label, `frame_s` after its last) to then: negative when
+/// it came before. Holds come during the hold and are left out.
+pub fn rhythm_latencies(performances: &[TruthGesture], emitted: &[(f64, GestureEvent)], frame_s: f64) -> Vec<(String, f64)> {
+    emitted
+        .iter()
+        .filter(|(_, e)| !vocabulary::HOLDS.contains(&e.gesture.as_str()))
+        .filter_map(|(t, e)| {
+            let p = performances.iter().find(|p| p.hand == e.hand && p.gesture == e.gesture && p.t_end >= e.t_start)?;
+            Some((e.gesture.clone(), t - (p.t_end + frame_s)))
+        })
+        .collect()
 }
 
 /// Recall and precision of one set.
@@ -144,7 +181,7 @@ pub fn score(truth: &[TruthGesture], events: &[GestureEvent]) -> GestureScore {
             let dot = DVec3::from_array(a).normalize_or_zero().dot(DVec3::from_array(b));
             angles.push(dot.clamp(-1.0, 1.0).acos().to_degrees());
         }
-        if !matches!(t.gesture.as_str(), "point" | "speak_louder" | "be_quiet") {
+        if !vocabulary::HOLDS.contains(&t.gesture.as_str()) {
             delays.push(e.t_end - t.t_end);
         }
     }

@@ -22,7 +22,7 @@ pub mod vocabulary;
 
 use std::collections::VecDeque;
 
-use glam::{DVec2, DVec3};
+use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
 pub use body::{BodyModel, Geometry};
@@ -333,11 +333,10 @@ impl Recognizer {
                     return None;
                 }
                 // And move as it does (the test that follows a rhythm, below).
-                if let (Some(last), Some(back)) = (pts.last(), pts.iter().rev().nth(5)) {
-                    let want = model.at(last.t) - model.at(back.t);
-                    if ((last.pos() - back.pos()) - want).length() > 0.01 + 0.25 * want.length() {
-                        return None;
-                    }
+                if let (Some(last), Some(back)) = (pts.last(), pts.iter().rev().nth(5))
+                    && !moves_with(&model, back, last)
+                {
+                    return None;
                 }
                 tracing::debug!("{} hand: a rhythm of {:.2} s (r2 {:.3}) at t = {now:.2}", hand.name(), model.period, model.r2);
                 self.hands[i].rhythm = Rhythm::Active { start: now - 2.0 * model.period, found: now, last_hit: now, misses: 0, model };
@@ -348,15 +347,11 @@ impl Recognizer {
                 // the last five frames (a hand that stops where a circle
                 // goes on is caught at once, not when it has fallen behind).
                 let y0 = self.head_y();
-                let back = self.history.iter().rev().nth(5).and_then(|f| f.hands[i].map(|p| (f.t, DVec2::new(p.y - y0, p.z))));
+                let on_plane = |t: f64, p: DVec3| PlanePoint { t, u: p.y - y0, v: p.z };
+                let back = self.history.iter().rev().nth(5).and_then(|f| f.hands[i].map(|p| on_plane(f.t, p)));
                 let fits = |m: &Oscillation| {
-                    latest.is_some_and(|p| {
-                        let u = DVec2::new(p.y - y0, p.z);
-                        let moved = back.is_none_or(|(t, b)| {
-                            let want = m.at(now) - m.at(t);
-                            ((u - b) - want).length() <= 0.01 + 0.25 * want.length()
-                        });
-                        (u - m.at(now)).length() <= self.tolerance(m) && moved
+                    latest.map(|p| on_plane(now, p)).is_some_and(|q| {
+                        (q.pos() - m.at(now)).length() <= self.tolerance(m) && back.is_none_or(|b| moves_with(m, &b, &q))
                     })
                 };
                 // Refit on the last 1.25 periods, near the current period: a
@@ -607,6 +602,13 @@ impl Recognizer {
         }
         None
     }
+}
+
+/// Whether the hand went from `back` to `now` as the model does, within
+/// 1 cm and a quarter of the model's own displacement.
+fn moves_with(m: &Oscillation, back: &PlanePoint, now: &PlanePoint) -> bool {
+    let want = m.at(now.t) - m.at(back.t);
+    ((now.pos() - back.pos()) - want).length() <= 0.01 + 0.25 * want.length()
 }
 
 #[cfg(test)]

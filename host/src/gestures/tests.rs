@@ -17,35 +17,16 @@ fn recognise(cfg: SynthConfig) -> (Vec<GestureEvent>, eval::GestureScore) {
 
 fn recognise_timed(cfg: SynthConfig) -> (Vec<GestureEvent>, eval::GestureScore, f64) {
     let perf = Performer::new(cfg).unwrap();
-    let c = perf.config();
-    let geometry = Geometry { camera: DVec3::new(c.distance_m, 0.0, c.camera_height_m), gesture_plane: c.gesture_plane_m, stature: None };
+    let (geometry, frames, truth) = eval::perfect_frames(&perf).unwrap();
     let mut rec = Recognizer::new(geometry, Vocabulary::builtin().unwrap());
-    let fps = c.fps;
-    let mut truth = Vec::new();
-    let mut events = Vec::new();
-    let mut out_at = Vec::new();
-    for i in 0..perf.frame_count() {
-        let line = perf.truth(i).unwrap();
-        let w = line.track.world.unwrap();
-        let plane = |p: Option<[f64; 3]>| p.and_then(|p| geometry.at_depth(DVec3::from_array(p), geometry.gesture_plane));
-        let frame = GestureFrame { t: line.track.t, head: w.head.map(DVec3::from_array), hands: [plane(w.right_hand), plane(w.left_hand)] };
-        for e in rec.push(frame) {
-            out_at.push(frame.t);
-            events.push(e);
-        }
-        truth.push(line);
+    let mut emitted = Vec::new();
+    for f in &frames {
+        emitted.extend(rec.push(*f).into_iter().map(|e| (f.t, e)));
     }
-    events.extend(rec.finish());
     let performances = truth_gestures(&truth);
-    let mut late = f64::MIN;
-    for (e, t) in events.iter().zip(&out_at) {
-        if let Some(p) = performances.iter().find(|p| p.hand == e.hand && p.gesture == e.gesture && p.t_end >= e.t_start)
-            && !matches!(e.gesture.as_str(), "point" | "speak_louder" | "be_quiet")
-        {
-            // The performance ends at the first frame past its label.
-            late = late.max(t - (p.t_end + 1.0 / fps));
-        }
-    }
+    let late = eval::rhythm_latencies(&performances, &emitted, 1.0 / perf.config().fps).iter().map(|l| l.1).fold(f64::MIN, f64::max);
+    let mut events: Vec<GestureEvent> = emitted.into_iter().map(|(_, e)| e).collect();
+    events.extend(rec.finish());
     let s = score(&performances, &events);
     (events, s, late)
 }

@@ -18,6 +18,10 @@ pub const VERSION: u32 = 1;
 pub const SET2: [&str; 1] = ["point"];
 pub const SET3: [&str; 4] = ["speak_louder", "be_quiet", "hungry", "bye_bye"];
 
+/// The gestures that are holds (their event comes during the hold); the
+/// others are rhythms (theirs after the performance).
+pub const HOLDS: [&str; 3] = ["point", "speak_louder", "be_quiet"];
+
 /// The 24 planar oscillations of Cohen's lexicon (Set 1): shape, size, speed.
 pub fn set1_names() -> Vec<String> {
     let mut v = Vec::with_capacity(24);

@@ -597,6 +597,24 @@ impl Builder<'_> {
         self.style.as_mut().map_or(1.0, |r| r.random_range(lo..hi))
     }
 
+    /// A size of its class, varied within it by the style: the nominal
+    /// `small` or `large`, times 0.7-1.1 or 0.8-1.15.
+    fn class_size(&mut self, size: Size, small: f64, large: f64) -> f64 {
+        match size {
+            Size::Small => small * self.vary(0.7, 1.1),
+            Size::Large => large * self.vary(0.8, 1.15),
+        }
+    }
+
+    /// A period of its class, varied within it by the style: the nominal
+    /// `slow` or `fast`, times 0.8-1.2 or 0.7-0.98.
+    fn class_period(&mut self, speed: Speed, slow: f64, fast: f64) -> f64 {
+        match speed {
+            Speed::Slow => slow * self.vary(0.8, 1.2),
+            Speed::Fast => fast * self.vary(0.7, 0.98),
+        }
+    }
+
     /// A phase where the selected hands follow `right` (for the right hand)
     /// and `left` (for the left hand), the others holding at rest. Both
     /// hands get the `both_` label.
@@ -702,8 +720,6 @@ impl Builder<'_> {
         let positive = |v: f64, what: &str| {
             if v.is_finite() && v > 0.0 && v < 600.0 { Ok(v) } else { Err(format!("{what} must be in (0, 600), got {v}")) }
         };
-        // Within-class variation of a size or a period.
-        let (big, small_size, slow, fast) = ((0.8, 1.15), (0.7, 1.1), (0.8, 1.2), (0.7, 0.98));
         match *g {
             Gesture::Rest { duration_s } => {
                 let dur = positive(duration_s, "duration_s")?;
@@ -722,14 +738,8 @@ impl Builder<'_> {
             }
             Gesture::Circle { hand, size, speed, cycles, clockwise } => {
                 let cycles = positive(cycles, "cycles")?;
-                let radius = match size {
-                    Size::Small => 0.08 * self.vary(small_size.0, small_size.1),
-                    Size::Large => 0.17 * self.vary(big.0, big.1),
-                };
-                let period = match speed {
-                    Speed::Slow => 2.4 * self.vary(slow.0, slow.1),
-                    Speed::Fast => 1.1 * self.vary(fast.0, fast.1),
-                };
+                let radius = self.class_size(size, 0.08, 0.17);
+                let period = self.class_period(speed, 2.4, 1.1);
                 let centre = DVec3::new(d, -0.24, body.shoulder_z - 0.22);
                 // A positive angle runs from +y (the image's right) toward
                 // +z (up): counter-clockwise as the camera sees it.
@@ -741,14 +751,8 @@ impl Builder<'_> {
             }
             Gesture::Line { hand, size, speed, direction, cycles } => {
                 let cycles = positive(cycles, "cycles")?;
-                let len = match size {
-                    Size::Small => 0.14 * self.vary(small_size.0, small_size.1),
-                    Size::Large => 0.34 * self.vary(big.0, big.1),
-                };
-                let period = match speed {
-                    Speed::Slow => 2.2 * self.vary(slow.0, slow.1),
-                    Speed::Fast => 1.0 * self.vary(fast.0, fast.1),
-                };
+                let len = self.class_size(size, 0.14, 0.34);
+                let period = self.class_period(speed, 2.2, 1.0);
                 let c = DVec3::new(d, -0.26, body.shoulder_z - 0.23);
                 let dir = match direction {
                     Direction::Horizontal => DVec3::Y,
