@@ -7,6 +7,7 @@
 
 pub mod embed;
 pub mod error;
+pub mod faces;
 pub mod frame;
 pub mod gestures;
 pub mod imu;

@@ -1,0 +1,322 @@
+//! Learning face space from the enrolled crops, calibrating the stranger
+//! threshold on them, and naming a probe.
+//!
+//! A probe's distance to a person is, in each channel, the smallest
+//! face-space distance between any of the probe's nine shifted crops (a
+//! 3x3 grid, 2 crop pixels apart: the detector's box wanders) and any of
+//! the person's samples. Channels are added in units of their spread: a
+//! fused distance of 1 is the mean distance from an enrolled face to its
+//! nearest *other* person.
+//!
+//! The threshold comes from the enrolment alone, by leaving people out:
+//! the people are split into up to ten folds, each fold's face space and
+//! gallery are learnt again without it, and its samples are probed as
+//! strangers. Those strangers' nearest distances set each channel's spread
+//! and, at their [`IMPOSTOR_QUANTILE`], the threshold. docs/faces.md
+//! shows what this gives on the ORL faces.
+
+use serde::{Deserialize, Serialize};
+
+use super::FaceError;
+use super::crop::{CROP_H, CROP_LEN, CROP_W, Gray, Placement, crop};
+use super::features::Channel;
+use super::subspace::{self, Subspace};
+
+/// Share of left-out enrolled faces (stand-ins for strangers) that the
+/// calibrated threshold would name: none. The threshold is the smallest
+/// distance at which a left-out person came to someone else.
+/// docs/faces.md shows the trade-off of other choices.
+pub const IMPOSTOR_QUANTILE: f64 = 0.0;
+/// At most this many folds of people for the calibration.
+const MAX_FOLDS: usize = 10;
+/// A person with fewer samples gets jittered copies of each, so that face
+/// space sees how one person's crops vary.
+const FEW_SAMPLES: usize = 3;
+/// The jittered copies: (scale, turn in degrees).
+const JITTER: [(f64, f64); 4] = [(1.0, -4.0), (1.0, 4.0), (0.95, 0.0), (1.05, 0.0)];
+/// Probe shifts in canonical crop pixels, each way.
+const SHIFT: f64 = 2.0;
+
+/// How faces are compared.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Fisherfaces of the gray levels, of Gabor magnitudes and of LBP
+    /// histograms, their distances added (the default: what meets the
+    /// open-set target).
+    #[default]
+    Fisher,
+    /// The paper's eigenfaces: principal components of the gray levels,
+    /// nearest neighbour in face space.
+    Eigen,
+}
+
+impl Method {
+    pub fn channels(self) -> &'static [Channel] {
+        match self {
+            Method::Fisher => &[Channel::Pixels, Channel::Gabor, Channel::Lbp],
+            Method::Eigen => &[Channel::Pixels],
+        }
+    }
+}
+
+/// One enrolled face: whose it is, where it came from, its canonical crop.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Index into the people's names.
+    pub person: usize,
+    /// The image or frame it was taken from, for `faces list`.
+    pub source: String,
+    /// `CROP_LEN` gray levels.
+    pub crop: Vec<u8>,
+}
+
+/// One channel's face space, its gallery and its spread.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelModel {
+    pub channel: Channel,
+    pub space: Subspace,
+    /// Face-space points of the gallery, one per [`Model::gallery`] row.
+    pub points: Vec<Vec<f32>>,
+    /// Mean and standard deviation of the left-out faces' nearest distance.
+    pub spread: (f64, f64),
+}
+
+/// The learnt recogniser.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Model {
+    pub method: Method,
+    pub channels: Vec<ChannelModel>,
+    /// Person of each gallery row (the samples and their jittered copies).
+    pub gallery: Vec<usize>,
+    /// Fused distance under which a face is named; `None` with one person,
+    /// where nothing tells a stranger apart.
+    pub threshold: Option<f64>,
+    /// The left-out faces' fused nearest distances, ascending: what the
+    /// threshold was calibrated on.
+    pub impostors: Vec<f64>,
+}
+
+/// The nearest person to a probe.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nearest {
+    pub person: usize,
+    /// Fused distance (1: the mean nearest-stranger distance).
+    pub distance: f64,
+}
+
+impl Model {
+    /// Learns face space from `samples` of `people` people and calibrates
+    /// the threshold.
+    pub fn train(method: Method, people: usize, samples: &[Sample]) -> Result<Self, FaceError> {
+        let gallery = Gallery::prepare(method, people, samples)?;
+        let all: Vec<usize> = (0..gallery.person.len()).collect();
+        let mut model = Space::learn(method, &gallery, &all, &gallery.person)?.into_model(method);
+        if people >= 2 {
+            let folds = people.min(MAX_FOLDS);
+            // Per left-out face: per channel, its distance to each remaining person.
+            let mut left_out: Vec<Vec<Vec<f64>>> = Vec::new();
+            for fold in 0..folds {
+                let keep: Vec<usize> = (0..people).filter(|p| p % folds != fold).collect();
+                let rows: Vec<usize> = all.iter().copied().filter(|&r| gallery.person[r] % folds != fold).collect();
+                let labels: Vec<usize> =
+                    rows.iter().map(|&r| keep.iter().position(|&k| k == gallery.person[r]).unwrap_or(0)).collect();
+                let space = Space::learn(method, &gallery, &rows, &labels)?;
+                for (s, sample) in samples.iter().enumerate().filter(|(_, s)| s.person % folds == fold) {
+                    let probe = match gallery.probes.get(s) {
+                        Some(p) => p,
+                        None => return Err(FaceError::Model(format!("sample {s} of {} has no probe features", sample.source))),
+                    };
+                    left_out.push(space.distances(probe));
+                }
+            }
+            for (c, cm) in model.channels.iter_mut().enumerate() {
+                let nearest: Vec<f64> = left_out.iter().map(|d| d[c].iter().copied().fold(f64::INFINITY, f64::min)).collect();
+                cm.spread = mean_std(&nearest);
+            }
+            // Each channel's nearest person separately: a lower bound of
+            // the fused nearest distance, so the threshold errs strict.
+            let nearest: Vec<Vec<Vec<f64>>> = left_out
+                .iter()
+                .map(|d| d.iter().map(|c| vec![c.iter().copied().fold(f64::INFINITY, f64::min)]).collect())
+                .collect();
+            let mut fused: Vec<f64> = nearest.iter().map(|d| model.fuse(d)[0]).collect();
+            fused.sort_by(f64::total_cmp);
+            model.threshold = Some(quantile(&fused, IMPOSTOR_QUANTILE));
+            model.impostors = fused;
+        }
+        Ok(model)
+    }
+
+    /// The nearest person to the face at `placement` in `gray`.
+    pub fn nearest(&self, gray: &Gray<'_>, placement: &Placement) -> Result<Nearest, FaceError> {
+        let probe = probe_features(self.method, gray, placement)?;
+        let per_channel: Vec<Vec<f64>> = self.channels.iter().zip(&probe).map(|(cm, f)| distances(cm, &self.gallery, f)).collect();
+        let fused = self.fuse(&per_channel);
+        let (person, distance) = fused
+            .iter()
+            .copied()
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .ok_or_else(|| FaceError::Model("nobody is enrolled".into()))?;
+        if !distance.is_finite() {
+            return Err(FaceError::Model("a face-space distance is not finite".into()));
+        }
+        Ok(Nearest { person, distance })
+    }
+
+    /// Per person, the channels' distances added in units of their spread,
+    /// scaled so that the mean nearest-stranger distance is 1.
+    fn fuse(&self, per_channel: &[Vec<f64>]) -> Vec<f64> {
+        let people = per_channel.first().map_or(0, Vec::len);
+        let weight = |cm: &ChannelModel| 1.0 / cm.spread.1.max(1e-12);
+        let unit: f64 = self.channels.iter().map(|cm| cm.spread.0 * weight(cm)).sum::<f64>().max(1e-12);
+        (0..people).map(|p| self.channels.iter().zip(per_channel).map(|(cm, d)| d[p] * weight(cm)).sum::<f64>() / unit).collect()
+    }
+}
+
+/// Every channel's features of the gallery rows (the samples and their
+/// jittered copies) and of each sample probed, computed once for the
+/// model and all the calibration folds.
+struct Gallery {
+    /// Per channel, per row.
+    features: Vec<Vec<Vec<f32>>>,
+    /// Person of each row.
+    person: Vec<usize>,
+    /// Per sample, per channel, per shift.
+    probes: Vec<Vec<Vec<Vec<f32>>>>,
+}
+
+impl Gallery {
+    fn prepare(method: Method, people: usize, samples: &[Sample]) -> Result<Self, FaceError> {
+        if samples.is_empty() || people == 0 {
+            return Err(FaceError::Model("nobody is enrolled".into()));
+        }
+        let mut crops: Vec<Vec<f32>> = Vec::new();
+        let mut person = Vec::new();
+        for p in 0..people {
+            let own: Vec<&Sample> = samples.iter().filter(|s| s.person == p).collect();
+            if own.is_empty() {
+                return Err(FaceError::Model(format!("person {p} has no sample")));
+            }
+            for s in &own {
+                let gray = Gray::new(&s.crop, CROP_W, CROP_H)?;
+                crops.push(s.crop.iter().map(|&v| f32::from(v)).collect());
+                person.push(p);
+                if own.len() < FEW_SAMPLES {
+                    for (scale, turn) in JITTER {
+                        let mut out = vec![0.0; CROP_LEN];
+                        crop(&gray, &Placement::whole(CROP_W, CROP_H).jittered(0.0, 0.0, scale, turn), &mut out)?;
+                        crops.push(out);
+                        person.push(p);
+                    }
+                }
+            }
+        }
+        let features = method.channels().iter().map(|c| crops.iter().map(|crop| c.features(crop)).collect()).collect();
+        let probes = samples
+            .iter()
+            .map(|s| probe_features(method, &Gray::new(&s.crop, CROP_W, CROP_H)?, &Placement::whole(CROP_W, CROP_H)))
+            .collect::<Result<_, _>>()?;
+        Ok(Self { features, person, probes })
+    }
+}
+
+/// Face space and gallery without calibration: what each fold learns.
+struct Space {
+    channels: Vec<ChannelModel>,
+    gallery: Vec<usize>,
+}
+
+impl Space {
+    /// Learns from the gallery's `rows`, `labels` numbering their people 0..
+    fn learn(method: Method, gallery: &Gallery, rows: &[usize], labels: &[usize]) -> Result<Self, FaceError> {
+        let people = labels.iter().max().map_or(0, |&m| m + 1);
+        let mut channels = Vec::new();
+        for (&channel, all) in method.channels().iter().zip(&gallery.features) {
+            let features: Vec<Vec<f32>> = rows.iter().map(|&r| all[r].clone()).collect();
+            // Fisher's discriminants need two people; one person gets
+            // principal components, and no threshold.
+            let space = match method {
+                Method::Fisher if people >= 2 => subspace::fisher(&features, labels)?,
+                _ => subspace::pca(&features, features.len() - 1)?,
+            };
+            let points = features.iter().map(|f| space.project(f)).collect();
+            channels.push(ChannelModel { channel, space, points, spread: (1.0, 1.0) });
+        }
+        Ok(Self { channels, gallery: labels.to_vec() })
+    }
+
+    /// Per channel, the probe's distance to each person.
+    fn distances(&self, probe: &[Vec<Vec<f32>>]) -> Vec<Vec<f64>> {
+        self.channels.iter().zip(probe).map(|(cm, f)| distances(cm, &self.gallery, f)).collect()
+    }
+
+    fn into_model(self, method: Method) -> Model {
+        Model { method, channels: self.channels, gallery: self.gallery, threshold: None, impostors: Vec::new() }
+    }
+}
+
+/// Per channel, the probe's features: at nine shifts (a 3x3 grid, `SHIFT`
+/// crop pixels apart) where the channel is shift-sensitive, else once.
+fn probe_features(method: Method, gray: &Gray<'_>, placement: &Placement) -> Result<Vec<Vec<Vec<f32>>>, FaceError> {
+    let mut crops = Vec::with_capacity(9);
+    for dy in [-SHIFT, 0.0, SHIFT] {
+        for dx in [-SHIFT, 0.0, SHIFT] {
+            let mut c = vec![0.0; CROP_LEN];
+            crop(gray, &placement.jittered(dx, dy, 1.0, 0.0), &mut c)?;
+            crops.push(c);
+        }
+    }
+    let centre = &crops[4];
+    Ok(method
+        .channels()
+        .iter()
+        .map(|c| if c.shift_sensitive() { crops.iter().map(|crop| c.features(crop)).collect() } else { vec![c.features(centre)] })
+        .collect())
+}
+
+/// One channel: each person's smallest distance over shifts and samples.
+fn distances(cm: &ChannelModel, gallery: &[usize], probe: &[Vec<f32>]) -> Vec<f64> {
+    let people = gallery.iter().max().map_or(0, |&m| m + 1);
+    let mut best = vec![f64::INFINITY; people];
+    for f in probe {
+        let q = cm.space.project(f);
+        for (point, &p) in cm.points.iter().zip(gallery) {
+            let d: f64 = point.iter().zip(&q).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>().sqrt();
+            best[p] = best[p].min(d);
+        }
+    }
+    best
+}
+
+fn mean_std(v: &[f64]) -> (f64, f64) {
+    let n = v.len().max(1) as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+    (mean, var.sqrt())
+}
+
+/// The `q` quantile with linear interpolation between order statistics.
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let Some(last) = s.len().checked_sub(1) else { return f64::NAN };
+    let at = q.clamp(0.0, 1.0) * last as f64;
+    let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
+    s[lo] + (s[hi] - s[lo]) * (at - lo as f64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_interpolate() {
+        let v = [4.0, 1.0, 3.0, 2.0, 5.0];
+        assert_eq!(quantile(&v, 0.0), 1.0);
+        assert_eq!(quantile(&v, 0.5), 3.0);
+        assert!((quantile(&v, 0.1) - 1.4).abs() < 1e-12);
+        assert!(quantile(&[], 0.5).is_nan());
+    }
+}

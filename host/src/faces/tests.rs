@@ -1,0 +1,167 @@
+//! Face recognition on the shared ORL faces (`../shared/identities/orl`),
+//! which nothing in the model was tuned on beyond docs/faces.md's choices,
+//! and the database's file format.
+
+use super::*;
+
+/// ORL person `p`'s image `i` as a canonical crop (the images are 92x112).
+fn orl(p: usize, i: usize) -> Option<Vec<u8>> {
+    let dir = marionette_engine::testing::shared_dir()?.join("identities/orl");
+    let img = image::open(dir.join(format!("s{p}/{i}.pgm"))).ok()?.to_luma8();
+    assert_eq!(img.dimensions(), (CROP_W as u32, CROP_H as u32));
+    Some(img.into_raw())
+}
+
+fn enrol_orl(people: &[usize], images: std::ops::RangeInclusive<usize>, method: Method) -> Option<Godfathers> {
+    let mut db = Godfathers::new(method);
+    for &p in people {
+        let crops = images.clone().map(|i| Some((format!("s{p}/{i}.pgm"), orl(p, i)?))).collect::<Option<Vec<_>>>()?;
+        db.enrol(&format!("s{p}"), crops).unwrap();
+    }
+    Some(db)
+}
+
+fn whole() -> Placement {
+    Placement::whole(CROP_W, CROP_H)
+}
+
+/// The protocol: enrol 10 people from images 1-5, probe their
+/// images 6-10 and all of 10 strangers; every split is scored.
+/// Returns (named right, probes, strangers named, strangers).
+fn protocol(enrolled: &[usize], strangers: &[usize], method: Method) -> Option<(usize, usize, usize, usize)> {
+    let db = enrol_orl(enrolled, 1..=5, method)?;
+    let (mut right, mut probes, mut named, mut seen) = (0, 0, 0, 0);
+    for &p in enrolled {
+        for i in 6..=10 {
+            let crop = orl(p, i)?;
+            let who = db.identify(&Gray::new(&crop, CROP_W, CROP_H).unwrap(), &whole(), None).unwrap();
+            probes += 1;
+            right += usize::from(who.name.as_deref() == Some(&format!("s{p}")[..]));
+        }
+    }
+    for &p in strangers {
+        for i in 1..=10 {
+            let crop = orl(p, i)?;
+            let who = db.identify(&Gray::new(&crop, CROP_W, CROP_H).unwrap(), &whole(), None).unwrap();
+            seen += 1;
+            named += usize::from(who.name.is_some());
+
+        }
+    }
+    Some((right, probes, named, seen))
+}
+
+/// The splits the tests score: s1-s10 enrolled (the reference split), its
+/// mirror, and five shuffles of the 20 people by a fixed seed.
+fn splits() -> Vec<(Vec<usize>, Vec<usize>)> {
+    use rand::seq::SliceRandom;
+    use rand::SeedableRng;
+    let mut out = vec![((1..=10).collect(), (11..=20).collect()), ((11..=20).collect(), (1..=10).collect())];
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(25);
+    for _ in 0..5 {
+        let mut all: Vec<usize> = (1..=20).collect();
+        all.shuffle(&mut rng);
+        let (a, b) = all.split_at(10);
+        let (mut a, mut b) = (a.to_vec(), b.to_vec());
+        a.sort_unstable();
+        b.sort_unstable();
+        out.push((a, b));
+    }
+    out
+}
+
+#[test]
+fn orl_open_set_meets_the_target_on_every_split() {
+    let (mut right, mut probes, mut named, mut seen) = (0, 0, 0, 0);
+    for (enrolled, strangers) in splits() {
+        let Some((r, p, n, s)) = protocol(&enrolled, &strangers, Method::Fisher) else { return };
+        eprintln!("enrolled {enrolled:?}: {r}/{p} named right, {n}/{s} strangers named");
+        // No split may fall far from the target.
+        assert!(r * 100 >= p * 90, "split {enrolled:?}: {r}/{p} named right");
+        assert!(n * 100 <= s * 10, "split {enrolled:?}: {n}/{s} strangers named");
+        (right, probes, named, seen) = (right + r, probes + p, named + n, seen + s);
+    }
+    eprintln!("all splits: {right}/{probes} named right, {named}/{seen} strangers named");
+    assert!(right * 100 >= probes * 95, "{right}/{probes} named right");
+    assert!(named * 100 <= seen * 3, "{named}/{seen} strangers named");
+}
+
+#[test]
+fn orl_eigenfaces_name_the_enrolled_people() {
+    // The paper's method on the reference split: closed set (the nearest
+    // person), as OpenCV's EigenFaceRecognizer is scored (98 % there).
+    let Some(db) = enrol_orl(&(1..=10).collect::<Vec<_>>(), 1..=5, Method::Eigen) else { return };
+    let mut right = 0;
+    for p in 1..=10 {
+        for i in 6..=10 {
+            let crop = orl(p, i).unwrap();
+            let who = db.identify(&Gray::new(&crop, CROP_W, CROP_H).unwrap(), &whole(), None).unwrap();
+            right += usize::from(who.nearest.as_deref() == Some(&format!("s{p}")[..]));
+        }
+    }
+    assert!(right >= 47, "{right}/50 nearest right");
+}
+
+#[test]
+fn the_database_round_trips_and_refuses_damage() {
+    let Some(db) = enrol_orl(&[1, 2, 3], 1..=2, Method::Fisher) else { return };
+    let stored = db::Stored { people: db.people().to_vec(), samples: db.samples().to_vec(), model: db.model().cloned() };
+    let bytes = db::encode(&stored).unwrap();
+    assert_eq!(db::decode(&bytes, "t").unwrap(), stored);
+    // Cut short, a flipped byte, another file, another version: each named.
+    let cut = db::decode(&bytes[..bytes.len() / 2], "t.db").unwrap_err().to_string();
+    assert!(cut.contains("t.db") && cut.contains("checksum"), "{cut}");
+    let mut flipped = bytes.clone();
+    flipped[bytes.len() / 3] ^= 1;
+    assert!(db::decode(&flipped, "t").unwrap_err().to_string().contains("checksum"));
+    assert!(db::decode(b"P5\n92 112\n255\n", "t").unwrap_err().to_string().contains("not a marionette godfather database"));
+    let mut newer = bytes.clone();
+    newer[8] = 9;
+    let n = newer.len() - 8;
+    let sum = newer[..n].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
+    newer[n..].copy_from_slice(&sum.to_le_bytes());
+    assert!(db::decode(&newer, "t").unwrap_err().to_string().contains("format version 9"));
+}
+
+#[test]
+fn saving_replaces_the_file_whole_and_removing_relearns() {
+    let Some(mut db) = enrol_orl(&[4, 5, 6], 1..=3, Method::Fisher) else { return };
+    let dir = std::env::temp_dir().join(format!("marionette-faces-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("godfathers.db");
+    db.save(&path).unwrap();
+    assert_eq!(Godfathers::open(&path).unwrap(), db);
+    db.remove("s5").unwrap();
+    assert_eq!(db.people(), ["s4", "s6"]);
+    assert!(db.samples().iter().all(|s| s.person < 2));
+    db.save(&path).unwrap();
+    let back = Godfathers::open(&path).unwrap();
+    assert_eq!(back.people(), ["s4", "s6"]);
+    // Nothing is left beside the file.
+    let names: Vec<_> = std::fs::read_dir(&dir).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, ["godfathers.db"]);
+    let e = db.remove("s5").unwrap_err().to_string();
+    assert!(e.contains("\"s5\" is not enrolled") && e.contains("s4, s6"), "{e}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn one_person_names_nobody_without_a_threshold() {
+    let Some(db) = enrol_orl(&[7], 1..=5, Method::Fisher) else { return };
+    assert_eq!(db.model().unwrap().threshold, None);
+    let crop = orl(7, 6).unwrap();
+    let gray = Gray::new(&crop, CROP_W, CROP_H).unwrap();
+    let who = db.identify(&gray, &whole(), None).unwrap();
+    assert_eq!((who.name, who.nearest.as_deref()), (None, Some("s7")));
+    let who = db.identify(&gray, &whole(), Some(who.distance * 1.01)).unwrap();
+    assert_eq!(who.name.as_deref(), Some("s7"));
+}
+
+#[test]
+fn bad_enrolments_are_refused() {
+    let mut db = Godfathers::default();
+    assert!(db.enrol(" ", vec![("a".into(), vec![0; CROP_LEN])]).unwrap_err().to_string().contains("needs a name"));
+    assert!(db.enrol("anna", vec![]).unwrap_err().to_string().contains("no face to enrol for anna"));
+    let e = db.enrol("anna", vec![("a.png".into(), vec![0; 10])]).unwrap_err().to_string();
+    assert!(e.contains("a.png") && e.contains("92x112"), "{e}");
+}
