@@ -212,6 +212,7 @@ mod tests {
             left_hand: Some(PartBox { x: 380.0, y: 300.0, ..head }),
             world: None,
             mcs: None,
+            person: None,
         };
         p.apply(&mut line).unwrap();
         assert_eq!(line.mcs.unwrap()[0], p.theta_cf.unwrap());

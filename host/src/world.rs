@@ -94,7 +94,7 @@ mod tests {
             let px = pose.project(&k, p).unwrap();
             Some(PartBox { x: px.x, y: px.y, w: 30.0, h: 30.0, angle: 0.0, state: PartState::Tracked })
         };
-        let line = TrackLine { frame: 0, t: 0.0, head: b(head), right_hand: b(rh), left_hand: None, world: None, mcs: None };
+        let line = TrackLine { frame: 0, t: 0.0, head: b(head), right_hand: b(rh), left_hand: None, world: None, mcs: None, person: None };
         let w = world_points(&line, &pose, &calib).unwrap();
         let close = |a: Option<[f64; 3]>, p: DVec3| (DVec3::from_array(a.unwrap()) - p).length() < 1e-5;
         assert!(close(w.head, head) && close(w.right_hand, rh), "{w:?}");

@@ -5,6 +5,7 @@ mod bench_track;
 mod defaults;
 mod detect;
 mod eval;
+mod faces;
 mod gestures;
 mod info;
 mod synth;
@@ -40,6 +41,9 @@ pub enum Command {
     /// Detect faces (or any OpenCV cascade's objects) in images, as OpenCV's detectMultiScale.
     #[command(after_help = "Examples:\n  marionette detect synth --frames 1\n  marionette detect feat_multi_face.png --json\n  marionette detect clip.mp4 --frames 30 --json")]
     Detect(detect::Args),
+    /// The godfathers: enrol, identify, list and remove the people the robot obeys (eigen/Fisherfaces).
+    #[command(after_help = "Examples:\n  marionette faces enrol --db godfathers.db anna anna1.jpg anna2.jpg\n  marionette faces identify --db godfathers.db group.jpg --json\n  marionette faces list --db godfathers.db")]
+    Faces(faces::Args),
     /// Score a track against a truth file (centre errors, tracked share, identity swaps), or gesture events (recall, precision, confusions).
     #[command(after_help = "Example:\n  marionette synth -o clip.y4m --truth truth.jsonl --script wave --background cluttered --frames 150\n  marionette track clip.y4m --json > track.jsonl\n  marionette eval truth.jsonl track.jsonl")]
     Eval(eval::Args),
@@ -67,6 +71,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Info(a) => info::run(a),
         Command::Detect(a) => detect::run(a),
         Command::Eval(a) => eval::run(a),
+        Command::Faces(a) => faces::run(a),
         Command::Skin(a) => skin::run(a),
         Command::Bench(a) => bench::run(a),
         Command::Synth(a) => synth::run(a),

@@ -27,13 +27,15 @@
 pub mod crop;
 pub mod db;
 pub mod features;
+pub mod gate;
 pub mod model;
 pub mod subspace;
 
 use std::path::Path;
 
 pub use crop::{CROP_H, CROP_LEN, CROP_W, Gray, Placement};
-pub use model::{IMPOSTOR_QUANTILE, Method, Model, Sample};
+pub use gate::Gate;
+pub use model::{IMPOSTOR_TAIL_SD, Method, Model, Sample};
 
 /// Errors of face recognition and its database.
 #[derive(Debug, thiserror::Error)]

@@ -12,7 +12,7 @@
 //! the people are split into up to ten folds, each fold's face space and
 //! gallery are learnt again without it, and its samples are probed as
 //! strangers. Those strangers' nearest distances set each channel's spread
-//! and, at their [`IMPOSTOR_QUANTILE`], the threshold. docs/faces.md
+//! and the threshold ([`IMPOSTOR_TAIL_SD`]). docs/faces.md
 //! shows what this gives on the ORL faces.
 
 use serde::{Deserialize, Serialize};
@@ -22,11 +22,12 @@ use super::crop::{CROP_H, CROP_LEN, CROP_W, Gray, Placement, crop};
 use super::features::Channel;
 use super::subspace::{self, Subspace};
 
-/// Share of left-out enrolled faces (stand-ins for strangers) that the
-/// calibrated threshold would name: none. The threshold is the smallest
-/// distance at which a left-out person came to someone else.
-/// docs/faces.md shows the trade-off of other choices.
-pub const IMPOSTOR_QUANTILE: f64 = 0.0;
+/// The threshold is the smaller of the smallest left-out distance (no
+/// enrolled person, left out, would have been named) and this many
+/// standard deviations under their mean: the 1 % tail of a normal fitted
+/// to them, which stays strict when few faces are enrolled.
+/// docs/faces.md shows the trade-off.
+pub const IMPOSTOR_TAIL_SD: f64 = 2.33;
 /// At most this many folds of people for the calibration.
 const MAX_FOLDS: usize = 10;
 /// A person with fewer samples gets jittered copies of each, so that face
@@ -142,7 +143,8 @@ impl Model {
                 .collect();
             let mut fused: Vec<f64> = nearest.iter().map(|d| model.fuse(d)[0]).collect();
             fused.sort_by(f64::total_cmp);
-            model.threshold = Some(quantile(&fused, IMPOSTOR_QUANTILE));
+            let (mean, sd) = mean_std(&fused);
+            model.threshold = Some(fused[0].min(mean - IMPOSTOR_TAIL_SD * sd));
             model.impostors = fused;
         }
         Ok(model)
@@ -295,28 +297,4 @@ fn mean_std(v: &[f64]) -> (f64, f64) {
     let mean = v.iter().sum::<f64>() / n;
     let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
     (mean, var.sqrt())
-}
-
-/// The `q` quantile with linear interpolation between order statistics.
-pub fn quantile(v: &[f64], q: f64) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let Some(last) = s.len().checked_sub(1) else { return f64::NAN };
-    let at = q.clamp(0.0, 1.0) * last as f64;
-    let (lo, hi) = (at.floor() as usize, at.ceil() as usize);
-    s[lo] + (s[hi] - s[lo]) * (at - lo as f64)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quantiles_interpolate() {
-        let v = [4.0, 1.0, 3.0, 2.0, 5.0];
-        assert_eq!(quantile(&v, 0.0), 1.0);
-        assert_eq!(quantile(&v, 0.5), 3.0);
-        assert!((quantile(&v, 0.1) - 1.4).abs() < 1e-12);
-        assert!(quantile(&[], 0.5).is_nan());
-    }
 }

@@ -768,6 +768,7 @@ impl Performer {
                     left_hand: Some(sc.left.to_array()),
                 }),
                 mcs: None,
+                person: None,
             },
             gesture: sc.label.clone(),
             hand: sc.hand,

@@ -193,7 +193,7 @@ mod tests {
     }
 
     fn line(frame: u64, head: Option<PartBox>, rh: Option<PartBox>, lh: Option<PartBox>) -> TrackLine {
-        TrackLine { frame, t: frame as f64 / 30.0, head, right_hand: rh, left_hand: lh, world: None, mcs: None }
+        TrackLine { frame, t: frame as f64 / 30.0, head, right_hand: rh, left_hand: lh, world: None, mcs: None, person: None }
     }
 
     #[test]

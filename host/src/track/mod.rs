@@ -10,4 +10,4 @@ pub mod tracker;
 pub mod turn;
 
 pub use kalman::{Kalman, KalmanTuning};
-pub use output::{Part, PartBox, PartState, TrackLine, WorldPoints};
+pub use output::{Part, PartBox, PartState, Person, TrackLine, WorldPoints};

@@ -78,6 +78,18 @@ pub struct TrackLine {
     /// (theta_CF, l_RH, theta_RH, phi_RH, l_LH, theta_LH, phi_LH).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub mcs: Option<[f64; 7]>,
+    /// With `--godfathers`: who the tracked person is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub person: Option<Person>,
+}
+
+/// The person at the head, as face recognition last saw them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Person {
+    /// The godfather's name; `None` for a stranger or before the first check.
+    pub name: Option<String>,
+    /// Face-space distance of the last check; `None` before it.
+    pub distance: Option<f64>,
 }
 
 impl TrackLine {
@@ -104,6 +116,7 @@ mod tests {
             left_hand: None,
             world: None,
             mcs: None,
+            person: None,
         };
         let v: serde_json::Value = serde_json::to_value(&line).expect("serialises");
         assert_eq!(v["head"]["state"], "tracked");

@@ -652,7 +652,7 @@ impl Tracker {
             self.redetect(p, frame)?;
         }
         let Some(_) = self.head else {
-            return Ok(TrackLine { frame: frame.index, t: frame.timestamp, head: None, right_hand: None, left_hand: None, world: None, mcs: None });
+            return Ok(TrackLine { frame: frame.index, t: frame.timestamp, head: None, right_hand: None, left_hand: None, world: None, mcs: None, person: None });
         };
 
         // 1. Predict.
@@ -734,6 +734,7 @@ impl Tracker {
             left_hand: self.hands[1].as_ref().map(PartTrack::output),
             world: None,
             mcs: None,
+            person: None,
         })
     }
 
