@@ -10,6 +10,7 @@ use std::time::Instant;
 use anyhow::Context;
 use marionette_host::embed::Pipeline;
 use marionette_host::Frame;
+use marionette_host::faces::{Gate, Godfathers};
 use marionette_host::source::{FrameSource, ReadAhead, SourceOptions, open_source, parse_size};
 
 use super::defaults::Machine;
@@ -66,6 +67,16 @@ pub struct Input {
     /// Never pin: the tracker and the device's threads run on any core.
     #[arg(long)]
     no_pin: bool,
+    /// Godfather database (`marionette faces enrol`): each line gains
+    /// "person", who the tracked face is.
+    #[arg(long)]
+    godfathers: Option<std::path::PathBuf>,
+    /// Hands, and so gestures, only for a recognised godfather.
+    #[arg(long, requires = "godfathers")]
+    godfathers_only: bool,
+    /// Name a face under this distance instead of the database's calibrated threshold.
+    #[arg(long, requires = "godfathers")]
+    godfather_threshold: Option<f64>,
 }
 
 impl Input {
@@ -149,6 +160,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// A pipeline and its source, opened.
 pub struct Opened {
     pub pipeline: Pipeline,
+    /// With `--godfathers`: who the tracked person is.
+    pub gate: Option<Gate>,
     pub source: Box<dyn FrameSource>,
     pub spec: String,
     pub live: bool,
@@ -191,7 +204,15 @@ pub fn open(
     } else {
         builder.build(&marionette_engine::Gpu::new()?, w, h)?
     };
-    Ok(Opened { pipeline, source, spec, live })
+    let gate = match &args.godfathers {
+        Some(path) => {
+            let db = Godfathers::open(path).with_context(|| format!("--godfathers {}", path.display()))?;
+            tracing::info!("godfathers: {} ({} people){}", path.display(), db.people().len(), if args.godfathers_only { ", hands only for them" } else { "" });
+            Some(Gate::new(db, args.godfather_threshold, args.godfathers_only)?)
+        }
+        None => None,
+    };
+    Ok(Opened { pipeline, gate, source, spec, live })
 }
 
 /// Runs every frame (up to `max`) through the pipeline and hands each line
@@ -202,7 +223,7 @@ pub fn drive(
     quiet: bool,
     mut each: impl FnMut(&marionette_host::track::TrackLine, &Pipeline) -> anyhow::Result<()>,
 ) -> anyhow::Result<()> {
-    let Opened { mut pipeline, mut source, spec, live } = opened;
+    let Opened { mut pipeline, mut gate, mut source, spec, live } = opened;
     let source = &mut *source;
     let max = max.unwrap_or(u64::MAX);
     let bar = progress::frames_bar(source.len_hint().map(|n| n.min(max)), quiet);
@@ -225,9 +246,12 @@ pub fn drive(
                 Err(e) => failed = Some(e),
             }
         }
-        let line = pipeline
+        let mut line = pipeline
             .process_ahead(&frame, have_ahead.then_some(&ahead))
             .with_context(|| format!("{spec}: frame {}", frame.index))?;
+        if let Some(g) = gate.as_mut() {
+            g.apply(&mut line, &frame, pipeline.tracker().face_now()).with_context(|| format!("{spec}: frame {}: face recognition", frame.index))?;
+        }
         each(&line, &pipeline)?;
         n += 1;
         bar.inc(1);

@@ -184,14 +184,26 @@ impl<'a> Rest<'a> {
 }
 
 /// Writes `bytes` to `path` so that a crash leaves the old file or the
-/// new one: a temporary file in the same directory, synced, renamed.
+/// new one: a temporary file in the same directory, synced, renamed. The
+/// temporary files of writers that died before their rename are removed.
+///
+/// `MARIONETTE_FAULT_PAUSE_WRITE_MS` (a fault-injection hook for the
+/// tests) pauses halfway through writing the temporary file, so that a
+/// test can kill the process mid-write.
 pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let pause = std::env::var("MARIONETTE_FAULT_PAUSE_WRITE_MS").ok().and_then(|v| v.parse().ok()).map(std::time::Duration::from_millis);
     let written = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        let (first, second) = bytes.split_at(bytes.len() / 2);
+        f.write_all(first)?;
+        if let Some(pause) = pause {
+            f.flush()?;
+            std::thread::sleep(pause);
+        }
+        f.write_all(second)?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)?;
         // The rename itself is durable once the directory is synced.
@@ -199,6 +211,24 @@ pub fn write_atomically(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     })();
     if written.is_err() {
         let _ = std::fs::remove_file(&tmp);
+    } else {
+        remove_orphans(dir, &name);
     }
     written
+}
+
+/// Removes `.NAME.PID.tmp` files whose process is gone (Linux: no
+/// /proc/PID), the remains of writers killed mid-write.
+fn remove_orphans(dir: &Path, name: &str) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    let prefix = format!(".{name}.");
+    for e in entries.flatten() {
+        let file = e.file_name().to_string_lossy().into_owned();
+        let Some(pid) = file.strip_prefix(&prefix).and_then(|r| r.strip_suffix(".tmp")).and_then(|p| p.parse::<u32>().ok()) else {
+            continue;
+        };
+        if pid != std::process::id() && Path::new("/proc/self").exists() && !Path::new(&format!("/proc/{pid}")).exists() {
+            let _ = std::fs::remove_file(e.path());
+        }
+    }
 }

@@ -152,7 +152,18 @@ impl Godfathers {
                 self.people.len() - 1
             }
         };
-        self.samples.extend(crops.into_iter().map(|(source, crop)| Sample { person, source, crop }));
+        // A crop identical to one this person has adds nothing (a still
+        // video); it is left out.
+        let before = self.samples.len();
+        let offered = crops.len();
+        for (source, crop) in crops {
+            if !self.samples.iter().any(|s| s.person == person && s.crop == crop) {
+                self.samples.push(Sample { person, source, crop });
+            }
+        }
+        if self.samples.len() - before < offered {
+            tracing::info!("{name}: {} of {offered} faces were identical to one enrolled and are left out", offered - (self.samples.len() - before));
+        }
         self.retrain()
     }
 
