@@ -91,9 +91,17 @@ impl Placement {
 /// values, gray levels). Each crop pixel averages up to 4x4 bilinear
 /// samples, so a large face is not aliased.
 pub fn crop(gray: &Gray<'_>, placement: &Placement, dst: &mut [f32]) -> Result<(), FaceError> {
+    crop_with_margin(gray, placement, 0, dst)
+}
+
+/// [`crop`] with `margin` more canonical pixels on every side: `dst` holds
+/// (`CROP_W` + 2 margin) x (`CROP_H` + 2 margin) values. Shifted crops are
+/// windows of it.
+pub fn crop_with_margin(gray: &Gray<'_>, placement: &Placement, margin: usize, dst: &mut [f32]) -> Result<(), FaceError> {
     let p = placement;
-    if dst.len() != CROP_LEN {
-        return Err(FaceError::Image(format!("crop destination holds {} values, not {CROP_LEN}", dst.len())));
+    let (w, h) = (CROP_W + 2 * margin, CROP_H + 2 * margin);
+    if dst.len() != w * h {
+        return Err(FaceError::Image(format!("crop destination holds {} values, not {w}x{h}", dst.len())));
     }
     if !(p.width > 0.0 && p.height > 0.0 && p.x.is_finite() && p.y.is_finite() && p.angle.is_finite()) {
         return Err(FaceError::Image(format!("face crop {p:?} is empty or not finite")));
@@ -105,7 +113,7 @@ pub fn crop(gray: &Gray<'_>, placement: &Placement, dst: &mut [f32]) -> Result<(
     // direction in the image is (sin a, -cos a).
     let (s, c) = p.angle.to_radians().sin_cos();
     for (i, d) in dst.iter_mut().enumerate() {
-        let (u, v) = ((i % CROP_W) as f64, (i / CROP_W) as f64);
+        let (u, v) = ((i % w) as f64 - margin as f64, (i / w) as f64 - margin as f64);
         let mut sum = 0.0;
         for a in 0..n {
             for b in 0..n {

@@ -87,7 +87,9 @@ const FFT: usize = 128;
 struct GaborBank {
     forward: Arc<dyn Fft<f32>>,
     inverse: Arc<dyn Fft<f32>>,
-    filters: Vec<Vec<Complex32>>,
+    /// Each filter's response, and the rows of it that are not ~0 (a
+    /// filter's spectrum is a Gaussian about its frequency).
+    filters: Vec<(Vec<Complex32>, Vec<usize>)>,
 }
 
 fn bank() -> &'static GaborBank {
@@ -114,7 +116,9 @@ fn bank() -> &'static GaborBank {
                 fft2(&mut k, &forward);
                 // No response to flat gray: the real part's mean removed.
                 k[0] = Complex32::new(0.0, 0.0);
-                filters.push(k);
+                let peak = k.iter().map(|c| c.norm()).fold(0.0, f32::max);
+                let rows = (0..FFT).filter(|&r| k[r * FFT..(r + 1) * FFT].iter().any(|c| c.norm() > 1e-4 * peak)).collect();
+                filters.push((k, rows));
             }
         }
         GaborBank { forward, inverse, filters }
@@ -162,16 +166,29 @@ fn gabor(crop: &[f32]) -> Vec<f32> {
     fft2(&mut spectrum, &bank.forward);
     let mut out = Vec::with_capacity(Channel::Gabor.dims());
     let mut response = vec![Complex32::new(0.0, 0.0); FFT * FFT];
+    let mut columns = vec![Complex32::new(0.0, 0.0); w * FFT];
     let mut magnitude = vec![0.0; w * h];
     let mut small = vec![0.0; GABOR_MAP.0 * GABOR_MAP.1];
-    for filter in &bank.filters {
-        for ((r, s), f) in response.iter_mut().zip(&spectrum).zip(filter) {
-            *r = s * f;
+    for (filter, rows) in &bank.filters {
+        // Back along the filter's rows (the others are ~0), then along the
+        // image's columns only.
+        response.fill(Complex32::new(0.0, 0.0));
+        for &r in rows {
+            let row = r * FFT..(r + 1) * FFT;
+            for ((o, s), f) in response[row.clone()].iter_mut().zip(&spectrum[row.clone()]).zip(&filter[row.clone()]) {
+                *o = s * f;
+            }
+            bank.inverse.process(&mut response[row]);
         }
-        fft2(&mut response, &bank.inverse);
+        for (x, column) in columns.chunks_exact_mut(FFT).enumerate() {
+            for (y, c) in column.iter_mut().enumerate() {
+                *c = response[y * FFT + x + ox];
+            }
+        }
+        bank.inverse.process(&mut columns);
         for y in 0..h {
             for x in 0..w {
-                magnitude[y * w + x] = response[(y + oy) * FFT + x + ox].norm();
+                magnitude[y * w + x] = columns[x * FFT + y + oy].norm();
             }
         }
         resize_area(&magnitude, w, h, &mut small, GABOR_MAP.0, GABOR_MAP.1);

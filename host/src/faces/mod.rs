@@ -129,12 +129,19 @@ impl Godfathers {
     /// Compares faces by `method` from now on (learnt again at once).
     pub fn set_method(&mut self, method: Method) -> Result<(), FaceError> {
         self.method = method;
-        self.retrain()
+        self.learn()
     }
 
     /// Adds `crops` (source, `CROP_LEN` gray levels) of `name`, a new
     /// person or one enrolled before, and learns the model again.
     pub fn enrol(&mut self, name: &str, crops: Vec<(String, Vec<u8>)>) -> Result<(), FaceError> {
+        self.add(name, crops)?;
+        self.learn()
+    }
+
+    /// [`Godfathers::enrol`] without learning: for enrolling many people
+    /// at once, then [`Godfathers::learn`].
+    pub fn add(&mut self, name: &str, crops: Vec<(String, Vec<u8>)>) -> Result<(), FaceError> {
         let name = name.trim();
         if name.is_empty() {
             return Err(FaceError::Name("a godfather needs a name".into()));
@@ -164,7 +171,7 @@ impl Godfathers {
         if self.samples.len() - before < offered {
             tracing::info!("{name}: {} of {offered} faces were identical to one enrolled and are left out", offered - (self.samples.len() - before));
         }
-        self.retrain()
+        Ok(())
     }
 
     /// Removes `name` and all their samples, and learns the model again.
@@ -177,14 +184,15 @@ impl Godfathers {
                 s.person -= 1;
             }
         }
-        self.retrain()
+        self.learn()
     }
 
     fn unknown(&self, name: &str) -> FaceError {
         FaceError::Name(format!("{name:?} is not enrolled (enrolled: {})", if self.people.is_empty() { "nobody".into() } else { self.people.join(", ") }))
     }
 
-    fn retrain(&mut self) -> Result<(), FaceError> {
+    /// Learns face space and the threshold from all the samples.
+    pub fn learn(&mut self) -> Result<(), FaceError> {
         self.model = if self.people.is_empty() { None } else { Some(Model::train(self.method, self.people.len(), &self.samples)?) };
         if let Some(m) = &self.model {
             match m.threshold {

@@ -18,7 +18,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::FaceError;
-use super::crop::{CROP_H, CROP_LEN, CROP_W, Gray, Placement, crop};
+use super::crop::{CROP_H, CROP_LEN, CROP_W, Gray, Placement, crop, crop_with_margin};
 use super::features::Channel;
 use super::subspace::{self, Subspace};
 
@@ -36,7 +36,7 @@ const FEW_SAMPLES: usize = 3;
 /// The jittered copies: (scale, turn in degrees).
 const JITTER: [(f64, f64); 4] = [(1.0, -4.0), (1.0, 4.0), (0.95, 0.0), (1.05, 0.0)];
 /// Probe shifts in canonical crop pixels, each way.
-const SHIFT: f64 = 2.0;
+const SHIFT: usize = 2;
 
 /// How faces are compared.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -243,7 +243,7 @@ impl Space {
                 Method::Fisher if people >= 2 => subspace::fisher(&features, labels)?,
                 _ => subspace::pca(&features, features.len() - 1)?,
             };
-            let points = features.iter().map(|f| space.project(f)).collect();
+            let points = space.project_all(&features);
             channels.push(ChannelModel { channel, space, points, spread: (1.0, 1.0) });
         }
         Ok(Self { channels, gallery: labels.to_vec() })
@@ -260,16 +260,15 @@ impl Space {
 }
 
 /// Per channel, the probe's features: at nine shifts (a 3x3 grid, `SHIFT`
-/// crop pixels apart) where the channel is shift-sensitive, else once.
+/// crop pixels apart: windows of one crop with a margin) where the channel
+/// is shift-sensitive, else once.
 fn probe_features(method: Method, gray: &Gray<'_>, placement: &Placement) -> Result<Vec<Vec<Vec<f32>>>, FaceError> {
-    let mut crops = Vec::with_capacity(9);
-    for dy in [-SHIFT, 0.0, SHIFT] {
-        for dx in [-SHIFT, 0.0, SHIFT] {
-            let mut c = vec![0.0; CROP_LEN];
-            crop(gray, &placement.jittered(dx, dy, 1.0, 0.0), &mut c)?;
-            crops.push(c);
-        }
-    }
+    let w = CROP_W + 2 * SHIFT;
+    let mut wide = vec![0.0; w * (CROP_H + 2 * SHIFT)];
+    crop_with_margin(gray, placement, SHIFT, &mut wide)?;
+    let window = |dx: usize, dy: usize| -> Vec<f32> { (0..CROP_H).flat_map(|y| wide[(y + dy) * w + dx..][..CROP_W].iter().copied()).collect() };
+    let offsets = [0, SHIFT, 2 * SHIFT];
+    let crops: Vec<Vec<f32>> = offsets.iter().flat_map(|&dy| offsets.iter().map(move |&dx| (dx, dy))).map(|(dx, dy)| window(dx, dy)).collect();
     let centre = &crops[4];
     Ok(method
         .channels()
@@ -282,8 +281,7 @@ fn probe_features(method: Method, gray: &Gray<'_>, placement: &Placement) -> Res
 fn distances(cm: &ChannelModel, gallery: &[usize], probe: &[Vec<f32>]) -> Vec<f64> {
     let people = gallery.iter().max().map_or(0, |&m| m + 1);
     let mut best = vec![f64::INFINITY; people];
-    for f in probe {
-        let q = cm.space.project(f);
+    for q in cm.space.project_all(probe) {
         for (point, &p) in cm.points.iter().zip(gallery) {
             let d: f64 = point.iter().zip(&q).map(|(a, b)| f64::from(a - b).powi(2)).sum::<f64>().sqrt();
             best[p] = best[p].min(d);

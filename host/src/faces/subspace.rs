@@ -34,6 +34,14 @@ impl Subspace {
         let centred = DVector::from_iterator(x.len(), x.iter().zip(&self.mean).map(|(a, m)| a - m));
         (self.basis.tr_mul(&centred)).iter().copied().collect()
     }
+
+    /// Projects several feature vectors in one matrix product.
+    pub fn project_all(&self, xs: &[Vec<f32>]) -> Vec<Vec<f32>> {
+        let d = self.dim();
+        let centred = DMatrix::from_iterator(d, xs.len(), xs.iter().flat_map(|x| x.iter().zip(&self.mean).map(|(a, m)| a - m)));
+        let y = self.basis.tr_mul(&centred);
+        y.column_iter().map(|c| c.iter().copied().collect()).collect()
+    }
 }
 
 /// The samples as rows, centred, in f64, and their mean.

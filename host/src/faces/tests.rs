@@ -16,8 +16,9 @@ fn enrol_orl(people: &[usize], images: std::ops::RangeInclusive<usize>, method: 
     let mut db = Godfathers::new(method);
     for &p in people {
         let crops = images.clone().map(|i| Some((format!("s{p}/{i}.pgm"), orl(p, i)?))).collect::<Option<Vec<_>>>()?;
-        db.enrol(&format!("s{p}"), crops).unwrap();
+        db.add(&format!("s{p}"), crops).unwrap();
     }
+    db.learn().unwrap();
     Some(db)
 }
 
@@ -51,23 +52,21 @@ fn protocol(enrolled: &[usize], strangers: &[usize], method: Method) -> Option<(
     Some((right, probes, named, seen))
 }
 
-/// The splits the tests score: s1-s10 enrolled (the reference split), its
-/// mirror, and five shuffles of the 20 people by a fixed seed.
+/// The splits the tests score, as enrolled people (the other ten are the
+/// strangers): s1-s10 (the reference split), its mirror, and five drawn
+/// once at random. `tests/eval/faces_opencv.py` scores the same splits.
+const SPLITS: [[usize; 10]; 7] = [
+    [1, 2, 3, 4, 5, 6, 7, 8, 9, 10],
+    [11, 12, 13, 14, 15, 16, 17, 18, 19, 20],
+    [2, 4, 5, 6, 8, 9, 11, 12, 18, 19],
+    [1, 3, 5, 6, 9, 12, 13, 14, 15, 17],
+    [2, 3, 4, 6, 7, 9, 14, 15, 16, 18],
+    [3, 4, 6, 7, 8, 9, 10, 14, 17, 19],
+    [2, 4, 5, 8, 9, 10, 11, 16, 18, 19],
+];
+
 fn splits() -> Vec<(Vec<usize>, Vec<usize>)> {
-    use rand::seq::SliceRandom;
-    use rand::SeedableRng;
-    let mut out = vec![((1..=10).collect(), (11..=20).collect()), ((11..=20).collect(), (1..=10).collect())];
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(25);
-    for _ in 0..5 {
-        let mut all: Vec<usize> = (1..=20).collect();
-        all.shuffle(&mut rng);
-        let (a, b) = all.split_at(10);
-        let (mut a, mut b) = (a.to_vec(), b.to_vec());
-        a.sort_unstable();
-        b.sort_unstable();
-        out.push((a, b));
-    }
-    out
+    SPLITS.iter().map(|e| (e.to_vec(), (1..=20).filter(|p| !e.contains(p)).collect())).collect()
 }
 
 #[test]
