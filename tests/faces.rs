@@ -67,6 +67,15 @@ fn enrol_identify_list_remove() {
     assert_eq!(list["people"].as_array().expect("people").len(), 4);
     assert_eq!(list["people"][1]["samples"].as_array().expect("samples").len(), 5);
     assert!(list["threshold"].as_f64().is_some());
+    // A known stranger shapes the model but is never named.
+    enrol(&db, "s5", &orl(&shared, 5, 1..=5), &["--crop", "--stranger"]);
+    let probe = orl(&shared, 5, 8..=8);
+    let line: serde_json::Value =
+        serde_json::from_str(&ok(&["faces", "identify", "--db", &db, "--crop", "--json", &probe[0]])).expect("json");
+    assert_eq!(line["faces"][0]["name"], serde_json::Value::Null);
+    let list: serde_json::Value = serde_json::from_str(&ok(&["faces", "list", "--db", &db, "--json"])).expect("json");
+    assert_eq!((list["people"][4]["name"].as_str(), list["people"][4]["stranger"].as_bool()), (Some("s5"), Some(true)));
+    ok(&["faces", "remove", "--db", &db, "s5"]);
     ok(&["faces", "remove", "--db", &db, "s2"]);
     let list = ok(&["faces", "list", "--db", &db]);
     assert!(list.contains("3 people") && !list.contains("s2:"), "{list}");

@@ -71,6 +71,10 @@ struct EnrolArgs {
     /// second apart, spread over the clip.
     #[arg(long, default_value_t = 10)]
     samples: usize,
+    /// A known stranger, never named: anyone's faces, so that face space and
+    /// the threshold learn what strangers look like (one godfather needs some).
+    #[arg(long)]
+    stranger: bool,
     /// How faces are compared; set when the database is made.
     #[arg(long, value_enum)]
     method: Option<MethodArg>,
@@ -215,13 +219,18 @@ fn enrol(a: EnrolArgs) -> anyhow::Result<()> {
         }
     }
     let n = crops.len();
-    db.enrol(&a.name, crops)?;
+    db.add(&a.name, crops)?;
+    if a.stranger {
+        db.mark_stranger(a.name.trim())?;
+    }
+    db.learn()?;
     db.save(&a.db)?;
     let threshold = db.model().and_then(|m| m.threshold).map_or_else(|| "none yet (enrol a second person)".into(), |t| format!("{t:.3}"));
     println!(
-        "{}: enrolled {} with {n} face(s); {} people, stranger threshold {threshold}",
+        "{}: enrolled {}{} with {n} face(s); {} people, stranger threshold {threshold}",
         a.db.display(),
         a.name.trim(),
+        if a.stranger { " (a known stranger)" } else { "" },
         db.people().len()
     );
     Ok(())
@@ -277,6 +286,8 @@ fn identify(a: IdentifyArgs) -> anyhow::Result<()> {
 #[derive(serde::Serialize)]
 struct ListLine<'a> {
     name: &'a str,
+    /// A known stranger, never named.
+    stranger: bool,
     samples: Vec<&'a str>,
 }
 
@@ -286,7 +297,7 @@ fn list(a: &DbArg) -> anyhow::Result<()> {
         .people()
         .iter()
         .enumerate()
-        .map(|(i, name)| ListLine { name, samples: db.samples().iter().filter(|s| s.person == i).map(|s| s.source.as_str()).collect() })
+        .map(|(i, name)| ListLine { name, stranger: db.strangers().contains(name), samples: db.samples().iter().filter(|s| s.person == i).map(|s| s.source.as_str()).collect() })
         .collect();
     let threshold = db.model().and_then(|m| m.threshold);
     if a.json {
@@ -304,7 +315,8 @@ fn list(a: &DbArg) -> anyhow::Result<()> {
         None => println!("no stranger threshold yet: enrol a second person"),
     }
     for p in &people {
-        println!("  {}: {} face(s): {}", p.name, p.samples.len(), p.samples.join(", "));
+        let role = if p.stranger { " (a known stranger)" } else { "" };
+        println!("  {}{role}: {} face(s): {}", p.name, p.samples.len(), p.samples.join(", "));
     }
     Ok(())
 }

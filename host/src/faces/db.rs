@@ -32,6 +32,9 @@ const MAX_HEADER: usize = 64 << 20;
 struct Header {
     method: Method,
     people: Vec<String>,
+    /// The people who are never named.
+    #[serde(default)]
+    strangers: Vec<String>,
     samples: Vec<SampleHeader>,
     threshold: Option<f64>,
     impostors: Vec<f64>,
@@ -57,6 +60,7 @@ struct ChannelHeader {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stored {
     pub people: Vec<String>,
+    pub strangers: Vec<String>,
     pub samples: Vec<Sample>,
     /// `None` only for a database with nobody in it.
     pub model: Option<Model>,
@@ -73,6 +77,7 @@ pub fn encode(db: &Stored) -> Result<Vec<u8>, FaceError> {
     let header = Header {
         method: model.map_or(Method::default(), |m| m.method),
         people: db.people.clone(),
+        strangers: db.strangers.clone(),
         samples: db.samples.iter().map(|s| SampleHeader { person: s.person, source: s.source.clone() }).collect(),
         threshold: model.and_then(|m| m.threshold),
         impostors: model.map_or_else(Vec::new, |m| m.impostors.clone()),
@@ -150,7 +155,7 @@ pub fn decode(bytes: &[u8], what: &str) -> Result<Stored, FaceError> {
     if !rest.bytes.is_empty() {
         return Err(bad(format!("{} bytes after the model", rest.bytes.len())));
     }
-    if header.gallery.iter().any(|&p| p >= people) || (people > 0 && channels.is_empty()) {
+    if header.gallery.iter().any(|&p| p >= people) || (people > 0 && channels.is_empty()) || header.strangers.iter().any(|s| !header.people.contains(s)) {
         return Err(bad("the model does not match the people".into()));
     }
     let model = (!channels.is_empty()).then_some(Model {
@@ -160,7 +165,7 @@ pub fn decode(bytes: &[u8], what: &str) -> Result<Stored, FaceError> {
         threshold: header.threshold,
         impostors: header.impostors,
     });
-    Ok(Stored { people: header.people, samples, model })
+    Ok(Stored { people: header.people, strangers: header.strangers, samples, model })
 }
 
 /// The part of a file not read yet.

@@ -59,7 +59,7 @@ pub enum FaceError {
 /// Who a face is.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct Identity {
-    /// The godfather's name, `None` for a stranger.
+    /// The godfather's name, `None` for a stranger (known or not).
     pub name: Option<String>,
     /// Fused face-space distance to the nearest godfather (1: the mean
     /// distance between two different enrolled people).
@@ -73,6 +73,9 @@ pub struct Identity {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Godfathers {
     people: Vec<String>,
+    /// Enrolled people who are never named: they shape face space and the
+    /// threshold, and stand for the strangers the robot meets.
+    strangers: Vec<String>,
     samples: Vec<Sample>,
     model: Option<Model>,
     method: Method,
@@ -87,7 +90,7 @@ impl Default for Godfathers {
 impl Godfathers {
     /// An empty database comparing faces by `method`.
     pub fn new(method: Method) -> Self {
-        Self { people: Vec::new(), samples: Vec::new(), model: None, method }
+        Self { people: Vec::new(), strangers: Vec::new(), samples: Vec::new(), model: None, method }
     }
 
     /// Reads a database file.
@@ -95,7 +98,7 @@ impl Godfathers {
         let bytes = std::fs::read(path).map_err(|source| FaceError::Io { path: path.display().to_string(), source })?;
         let stored = db::decode(&bytes, &path.display().to_string())?;
         let method = stored.model.as_ref().map_or(Method::default(), |m| m.method);
-        Ok(Self { people: stored.people, samples: stored.samples, model: stored.model, method })
+        Ok(Self { people: stored.people, strangers: stored.strangers, samples: stored.samples, model: stored.model, method })
     }
 
     /// Reads a database file, or starts an empty one where none exists.
@@ -105,13 +108,32 @@ impl Godfathers {
 
     /// Writes the database atomically (see [`db::write_atomically`]).
     pub fn save(&self, path: &Path) -> Result<(), FaceError> {
-        let stored = db::Stored { people: self.people.clone(), samples: self.samples.clone(), model: self.model.clone() };
+        let stored = db::Stored { people: self.people.clone(), strangers: self.strangers.clone(), samples: self.samples.clone(), model: self.model.clone() };
         db::write_atomically(path, &db::encode(&stored)?).map_err(|source| FaceError::Io { path: path.display().to_string(), source })
     }
 
     /// The enrolled names, in enrolment order.
     pub fn people(&self) -> &[String] {
         &self.people
+    }
+
+    /// The enrolled people who are never named (see [`Godfathers::mark_stranger`]).
+    pub fn strangers(&self) -> &[String] {
+        &self.strangers
+    }
+
+    /// Marks an enrolled person as a known stranger: their faces teach face
+    /// space and calibrate the threshold, but the robot never obeys them.
+    /// Enrolling a few such people (anyone's photos) gives a database of one
+    /// godfather a threshold, and makes the threshold of a small one surer.
+    pub fn mark_stranger(&mut self, name: &str) -> Result<(), FaceError> {
+        if !self.people.iter().any(|p| p == name) {
+            return Err(self.unknown(name));
+        }
+        if !self.strangers.iter().any(|p| p == name) {
+            self.strangers.push(name.to_owned());
+        }
+        Ok(())
     }
 
     pub fn samples(&self) -> &[Sample] {
@@ -178,6 +200,7 @@ impl Godfathers {
     pub fn remove(&mut self, name: &str) -> Result<(), FaceError> {
         let gone = self.people.iter().position(|p| p == name).ok_or_else(|| self.unknown(name))?;
         self.people.remove(gone);
+        self.strangers.retain(|p| p != name);
         self.samples.retain(|s| s.person != gone);
         for s in &mut self.samples {
             if s.person > gone {
@@ -209,7 +232,8 @@ impl Godfathers {
         let model = self.model.as_ref().ok_or_else(|| FaceError::Model("nobody is enrolled".into()))?;
         let near = model.nearest(gray, placement)?;
         let nearest = self.people.get(near.person).cloned();
-        let named = threshold.or(model.threshold).is_some_and(|t| near.distance < t);
+        let godfather = nearest.as_ref().is_some_and(|n| !self.strangers.contains(n));
+        let named = godfather && threshold.or(model.threshold).is_some_and(|t| near.distance < t);
         Ok(Identity { name: if named { nearest.clone() } else { None }, distance: near.distance, nearest })
     }
 

@@ -104,7 +104,7 @@ fn orl_eigenfaces_name_the_enrolled_people() {
 #[test]
 fn the_database_round_trips_and_refuses_damage() {
     let Some(db) = enrol_orl(&[1, 2, 3], 1..=2, Method::Fisher) else { return };
-    let stored = db::Stored { people: db.people().to_vec(), samples: db.samples().to_vec(), model: db.model().cloned() };
+    let stored = db::Stored { people: db.people().to_vec(), strangers: vec!["s2".into()], samples: db.samples().to_vec(), model: db.model().cloned() };
     let bytes = db::encode(&stored).unwrap();
     assert_eq!(db::decode(&bytes, "t").unwrap(), stored);
     // Cut short, a flipped byte, another file, another version: each named.
@@ -163,4 +163,26 @@ fn bad_enrolments_are_refused() {
     assert!(db.enrol("anna", vec![]).unwrap_err().to_string().contains("no face to enrol for anna"));
     let e = db.enrol("anna", vec![("a.png".into(), vec![0; 10])]).unwrap_err().to_string();
     assert!(e.contains("a.png") && e.contains("92x112"), "{e}");
+}
+
+#[test]
+fn known_strangers_give_one_godfather_a_threshold_and_are_never_named() {
+    // One godfather (s1) and nine known strangers; s11-s20 unknown.
+    let Some(mut db) = enrol_orl(&(1..=10).collect::<Vec<_>>(), 1..=5, Method::Fisher) else { return };
+    for p in 2..=10 {
+        db.mark_stranger(&format!("s{p}")).unwrap();
+    }
+    assert!(db.model().unwrap().threshold.is_some());
+    let who = |p: usize, i: usize| {
+        let crop = orl(p, i).unwrap();
+        db.identify(&Gray::new(&crop, CROP_W, CROP_H).unwrap(), &whole(), None).unwrap()
+    };
+    let named_s1 = (6..=10).filter(|&i| who(1, i).name.as_deref() == Some("s1")).count();
+    assert!(named_s1 >= 4, "{named_s1}/5 probes of the godfather named");
+    for p in 2..=10 {
+        assert!((6..=10).all(|i| who(p, i).name.is_none()), "known stranger s{p} named");
+    }
+    let named: usize = (11..=20).map(|p| (1..=10).filter(|&i| who(p, i).name.is_some()).count()).sum();
+    assert!(named <= 3, "{named}/100 unknown strangers named");
+    assert!(db.mark_stranger("zed").is_err());
 }
