@@ -5,8 +5,8 @@
 //!
 //! A detected face is cropped from its box, turned upright and scaled to
 //! 92x112 ([`crop`]), then compared in face space ([`model`]): by default
-//! Fisherfaces of its gray levels and of its LBP histograms, or the
-//! paper's plain eigenfaces ([`Method::Eigen`]). The nearest enrolled
+//! Fisherfaces of its gray levels, Gabor magnitudes and LBP histograms
+//! ([`features`]), or the paper's plain eigenfaces ([`Method::Eigen`]). The nearest enrolled
 //! person names the face when the distance is under a threshold that the
 //! enrolment calibrates itself, by probing each enrolled person as a
 //! stranger to the others. The people, their crops and the model live in
@@ -61,10 +61,10 @@ pub enum FaceError {
 pub struct Identity {
     /// The godfather's name, `None` for a stranger (known or not).
     pub name: Option<String>,
-    /// Fused face-space distance to the nearest godfather (1: the mean
-    /// distance between two different enrolled people).
+    /// Fused face-space distance to the nearest enrolled person (1: the
+    /// mean distance from an enrolled face to its nearest other person).
     pub distance: f64,
-    /// That nearest godfather, named or not.
+    /// That nearest enrolled person, named or not.
     #[serde(skip)]
     pub nearest: Option<String>,
 }
