@@ -152,6 +152,10 @@ pub fn decode(bytes: &[u8], what: &str) -> Result<Stored, FaceError> {
         let space = Subspace { mean, basis: DMatrix::from_vec(c.dim, c.rank, basis) };
         channels.push(ChannelModel { channel: c.channel, space, points, spread: c.spread });
     }
+    let kinds: Vec<Channel> = channels.iter().map(|c| c.channel).collect();
+    if !kinds.is_empty() && kinds != header.method.channels() {
+        return Err(bad(format!("channels {kinds:?} are not those of method {:?}", header.method)));
+    }
     if !rest.bytes.is_empty() {
         return Err(bad(format!("{} bytes after the model", rest.bytes.len())));
     }

@@ -144,7 +144,7 @@ impl Model {
             let mut fused: Vec<f64> = nearest.iter().map(|d| model.fuse(d)[0]).collect();
             fused.sort_by(f64::total_cmp);
             let (mean, sd) = mean_std(&fused);
-            model.threshold = Some(fused[0].min(mean - IMPOSTOR_TAIL_SD * sd));
+            model.threshold = fused.first().map(|&smallest| smallest.min(mean - IMPOSTOR_TAIL_SD * sd));
             model.impostors = fused;
         }
         Ok(model)

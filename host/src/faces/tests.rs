@@ -120,6 +120,13 @@ fn the_database_round_trips_and_refuses_damage() {
     let sum = newer[..n].iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3));
     newer[n..].copy_from_slice(&sum.to_le_bytes());
     assert!(db::decode(&newer, "t").unwrap_err().to_string().contains("format version 9"));
+    // A model whose channels are not its method's.
+    let mut odd = stored.clone();
+    if let Some(m) = odd.model.as_mut() {
+        m.method = Method::Eigen;
+    }
+    let e = db::decode(&db::encode(&odd).unwrap(), "t").unwrap_err().to_string();
+    assert!(e.contains("not those of method"), "{e}");
 }
 
 #[test]
