@@ -30,7 +30,6 @@ pub struct Gate {
     only: bool,
     person: Option<Identity>,
     strangers_in_a_row: u32,
-    gray: Vec<u8>,
 }
 
 impl Gate {
@@ -40,7 +39,7 @@ impl Gate {
         if db.model().is_none() {
             return Err(FaceError::Model("the godfather database has nobody enrolled (marionette faces enrol)".into()));
         }
-        Ok(Self { db, threshold, only, person: None, strangers_in_a_row: 0, gray: Vec::new() })
+        Ok(Self { db, threshold, only, person: None, strangers_in_a_row: 0 })
     }
 
     /// The identity now, `None` before the first check or after the head
@@ -58,8 +57,8 @@ impl Gate {
             self.strangers_in_a_row = 0;
         }
         if let Some(f) = face {
-            fill_gray(&mut self.gray, frame);
-            let gray = Gray::new(&self.gray, frame.width as usize, frame.height as usize)?;
+            let pixels = frame.gray();
+            let gray = Gray::new(&pixels, frame.width as usize, frame.height as usize)?;
             let seen = self.db.identify(&gray, &Placement::from_box([f.x, f.y, f.width, f.height], 0.0), self.threshold)?;
             self.person = Some(self.update(seen));
         }
@@ -103,8 +102,3 @@ impl Gate {
     }
 }
 
-/// OpenCV's gray of `frame` into `gray`, its buffer reused.
-fn fill_gray(gray: &mut Vec<u8>, frame: &Frame) {
-    gray.clear();
-    gray.extend(frame.rgb.chunks_exact(3).map(|p| crate::frame::rgb_to_gray(p[0], p[1], p[2])));
-}

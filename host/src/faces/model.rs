@@ -115,33 +115,27 @@ impl Model {
         let mut model = Space::learn(method, &gallery, &all, &gallery.person)?.into_model(method);
         if people >= 2 {
             let folds = people.min(MAX_FOLDS);
-            // Per left-out face: per channel, its distance to each remaining person.
-            let mut left_out: Vec<Vec<Vec<f64>>> = Vec::new();
+            // Per left-out face (each is left out once): per channel, its
+            // distance to the nearest remaining person.
+            let mut nearest: Vec<Vec<f64>> = Vec::new();
             for fold in 0..folds {
                 let keep: Vec<usize> = (0..people).filter(|p| p % folds != fold).collect();
                 let rows: Vec<usize> = all.iter().copied().filter(|&r| gallery.person[r] % folds != fold).collect();
                 let labels: Vec<usize> =
                     rows.iter().map(|&r| keep.iter().position(|&k| k == gallery.person[r]).unwrap_or(0)).collect();
                 let space = Space::learn(method, &gallery, &rows, &labels)?;
-                for (s, sample) in samples.iter().enumerate().filter(|(_, s)| s.person % folds == fold) {
-                    let probe = match gallery.probes.get(s) {
-                        Some(p) => p,
-                        None => return Err(FaceError::Model(format!("sample {s} of {} has no probe features", sample.source))),
-                    };
-                    left_out.push(space.distances(probe));
+                for sample in samples.iter().filter(|s| s.person % folds == fold) {
+                    let probe = probe_features(method, &Gray::new(&sample.crop, CROP_W, CROP_H)?, &Placement::whole(CROP_W, CROP_H))?;
+                    let per_channel = per_channel(&space.channels, &space.gallery, &probe);
+                    nearest.push(per_channel.iter().map(|d| d.iter().copied().fold(f64::INFINITY, f64::min)).collect());
                 }
             }
             for (c, cm) in model.channels.iter_mut().enumerate() {
-                let nearest: Vec<f64> = left_out.iter().map(|d| d[c].iter().copied().fold(f64::INFINITY, f64::min)).collect();
-                cm.spread = mean_std(&nearest);
+                cm.spread = mean_std(&nearest.iter().map(|d| d[c]).collect::<Vec<_>>());
             }
             // Each channel's nearest person separately: a lower bound of
             // the fused nearest distance, so the threshold errs strict.
-            let nearest: Vec<Vec<Vec<f64>>> = left_out
-                .iter()
-                .map(|d| d.iter().map(|c| vec![c.iter().copied().fold(f64::INFINITY, f64::min)]).collect())
-                .collect();
-            let mut fused: Vec<f64> = nearest.iter().map(|d| model.fuse(d)[0]).collect();
+            let mut fused: Vec<f64> = nearest.iter().map(|d| model.fuse_one(d)).collect();
             fused.sort_by(f64::total_cmp);
             let (mean, sd) = mean_std(&fused);
             model.threshold = fused.first().map(|&smallest| smallest.min(mean - IMPOSTOR_TAIL_SD * sd));
@@ -153,8 +147,9 @@ impl Model {
     /// The nearest person to the face at `placement` in `gray`.
     pub fn nearest(&self, gray: &Gray<'_>, placement: &Placement) -> Result<Nearest, FaceError> {
         let probe = probe_features(self.method, gray, placement)?;
-        let per_channel: Vec<Vec<f64>> = self.channels.iter().zip(&probe).map(|(cm, f)| distances(cm, &self.gallery, f)).collect();
-        let fused = self.fuse(&per_channel);
+        let per_channel = per_channel(&self.channels, &self.gallery, &probe);
+        let people = per_channel.first().map_or(0, Vec::len);
+        let fused: Vec<f64> = (0..people).map(|p| self.fuse_one(&per_channel.iter().map(|d| d[p]).collect::<Vec<_>>())).collect();
         let (person, distance) = fused
             .iter()
             .copied()
@@ -167,26 +162,23 @@ impl Model {
         Ok(Nearest { person, distance })
     }
 
-    /// Per person, the channels' distances added in units of their spread,
+    /// One person's channel distances added in units of their spread,
     /// scaled so that the mean nearest-stranger distance is 1.
-    fn fuse(&self, per_channel: &[Vec<f64>]) -> Vec<f64> {
-        let people = per_channel.first().map_or(0, Vec::len);
+    fn fuse_one(&self, per_channel: &[f64]) -> f64 {
         let weight = |cm: &ChannelModel| 1.0 / cm.spread.1.max(1e-12);
         let unit: f64 = self.channels.iter().map(|cm| cm.spread.0 * weight(cm)).sum::<f64>().max(1e-12);
-        (0..people).map(|p| self.channels.iter().zip(per_channel).map(|(cm, d)| d[p] * weight(cm)).sum::<f64>() / unit).collect()
+        self.channels.iter().zip(per_channel).map(|(cm, d)| d * weight(cm)).sum::<f64>() / unit
     }
 }
 
 /// Every channel's features of the gallery rows (the samples and their
-/// jittered copies) and of each sample probed, computed once for the
-/// model and all the calibration folds.
+/// jittered copies), computed once for the model and all the calibration
+/// folds.
 struct Gallery {
     /// Per channel, per row.
     features: Vec<Vec<Vec<f32>>>,
     /// Person of each row.
     person: Vec<usize>,
-    /// Per sample, per channel, per shift.
-    probes: Vec<Vec<Vec<Vec<f32>>>>,
 }
 
 impl Gallery {
@@ -216,11 +208,7 @@ impl Gallery {
             }
         }
         let features = method.channels().iter().map(|c| crops.iter().map(|crop| c.features(crop)).collect()).collect();
-        let probes = samples
-            .iter()
-            .map(|s| probe_features(method, &Gray::new(&s.crop, CROP_W, CROP_H)?, &Placement::whole(CROP_W, CROP_H)))
-            .collect::<Result<_, _>>()?;
-        Ok(Self { features, person, probes })
+        Ok(Self { features, person })
     }
 }
 
@@ -249,11 +237,6 @@ impl Space {
         Ok(Self { channels, gallery: labels.to_vec() })
     }
 
-    /// Per channel, the probe's distance to each person.
-    fn distances(&self, probe: &[Vec<Vec<f32>>]) -> Vec<Vec<f64>> {
-        self.channels.iter().zip(probe).map(|(cm, f)| distances(cm, &self.gallery, f)).collect()
-    }
-
     fn into_model(self, method: Method) -> Model {
         Model { method, channels: self.channels, gallery: self.gallery, threshold: None, impostors: Vec::new() }
     }
@@ -275,6 +258,11 @@ fn probe_features(method: Method, gray: &Gray<'_>, placement: &Placement) -> Res
         .iter()
         .map(|c| if c.shift_sensitive() { crops.iter().map(|crop| c.features(crop)).collect() } else { vec![c.features(centre)] })
         .collect())
+}
+
+/// Per channel, the probe's distance to each person.
+fn per_channel(channels: &[ChannelModel], gallery: &[usize], probe: &[Vec<Vec<f32>>]) -> Vec<Vec<f64>> {
+    channels.iter().zip(probe).map(|(cm, f)| distances(cm, gallery, f)).collect()
 }
 
 /// One channel: each person's smallest distance over shifts and samples.
