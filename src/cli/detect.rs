@@ -97,7 +97,7 @@ pub struct Args {
 /// Where the cascade runs: one device, one device per CPU (`--cpus`), or
 /// the CPU twin (`--cpu`).
 #[expect(clippy::large_enum_variant, reason = "one value for the whole run, made once")]
-enum Detector {
+pub(super) enum Detector {
     Gpu(Gpu, GpuCascade),
     Split(SplitCascade),
     Cpu,
@@ -233,7 +233,7 @@ fn same_face(a: &cascade::Rect, b: &cascade::Rect) -> bool {
 
 impl Detector {
     /// The raw candidates of one image.
-    fn raw(
+    pub(super) fn raw(
         &mut self,
         c: &Cascade,
         gate: Option<&cascade::SkinGate>,

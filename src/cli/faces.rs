@@ -11,6 +11,8 @@ use marionette_host::Frame;
 use marionette_host::faces::{Godfathers, Gray, Method, Placement};
 use marionette_host::source::{SourceOptions, frames, open_source};
 
+use super::detect::Detector;
+
 #[derive(Debug, clap::Args)]
 pub struct Args {
     #[command(subcommand)]
@@ -129,7 +131,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 /// the whole frame with `--crop`.
 struct Finder {
     cascade: Cascade,
-    gpu: Option<(Gpu, GpuCascade)>,
+    detector: Detector,
     crop: bool,
 }
 
@@ -137,14 +139,14 @@ impl Finder {
     fn new(f: &Finding) -> anyhow::Result<Self> {
         let path = cascade::locate(f.cascade.as_deref(), cascade::DEFAULT_CASCADE)?;
         let cascade = Cascade::from_file(&path)?;
-        let gpu = if f.crop || f.cpu {
-            None
+        let detector = if f.crop || f.cpu {
+            Detector::Cpu
         } else {
             let gpu = Gpu::with_options(&GpuOptions::default())?;
             let gc = GpuCascade::new(&gpu, &cascade)?;
-            Some((gpu, gc))
+            Detector::Gpu(gpu, gc)
         };
-        Ok(Self { cascade, gpu, crop: f.crop })
+        Ok(Self { cascade, detector, crop: f.crop })
     }
 
     /// Every face of `frame`, largest first, as detector boxes.
@@ -154,10 +156,7 @@ impl Finder {
             return Ok(vec![[0, 0, w as i32, h as i32]]);
         }
         let params = DetectParams { scale_factor: 1.1, min_neighbors: 3, min_size: (24, 24), max_size: None };
-        let raw = match &mut self.gpu {
-            Some((gpu, gc)) => gc.detect_raw_rgb(gpu, &frame.rgb, w, h, &params)?,
-            None => cascade::cpu::detect_raw(&self.cascade, &frame.gray(), w, h, &params)?,
-        };
+        let raw = self.detector.raw(&self.cascade, None, &frame.rgb, w, h, &params)?;
         let mut faces = cascade::group_rectangles(&raw, params.min_neighbors, cascade::GROUP_EPS);
         faces.sort_by_key(|f| std::cmp::Reverse(i64::from(f[2]) * i64::from(f[3])));
         Ok(faces)
